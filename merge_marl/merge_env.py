@@ -1,0 +1,297 @@
+"""# Highway on-ramp merge (PettingZoo parallel environment)
+
+| | |
+|---|---|
+| Import | `from merge_marl import parallel_env` (AEC: `merge_marl.env`) |
+| Actions | Continuous |
+| Parallel API | Yes |
+| Manual control | No |
+| Agents | `agents = ["av_0", "mv_0", ..., "mv_{n-1}"]` (S1-S3: n = 5) |
+| Number of agents | 1 + n (random family: 3..11; `possible_agents` holds the maximum) |
+| AV action | `Box([-6, -1.5], [3, 1.5], float32)`: [longitudinal accel. m/s^2, lateral speed m/s] |
+| MV action | `Box([-6], [3], float32)`: longitudinal acceleration m/s^2 |
+| AV observation | `Box(-1e5, 1e5, (56,), float32)`, layout in `merge_marl.observation` |
+| MV observation | `Box(-1e5, 1e5, (17,), float32)`, layout in `merge_marl.observation` |
+| State | `Box(-inf, inf, (1 + 4 N + 5,), float32)`, N = 1 + max MVs, see `state()` |
+| Step | 0.1 s; default horizon 30 s = 300 steps (`duration_s`, `max_cycles`) |
+
+One AV on a single-lane ramp merges into a single-lane main road carrying a platoon of MVs.
+The merge point is at `s = 0`; from there a 100 m convergence area lets the AV move laterally
+into the main lane. Every vehicle is an agent. Typically the AV is driven by a planner under test
+and the MVs by `merge_marl.policies.idm.IDMPolicy` (see `merge_marl.run_episode`), but any agent
+may be trained or scripted through this API.
+
+**Dynamics** (`merge_marl.world`): double integrator, forward Euler, `Ts = 0.1 s`; speeds stay
+`>= 0`. MVs keep their lane. The AV moves laterally only in the convergence area and occupies the
+main lane once its lateral offset reaches 1.75 m (half a lane): that is the *merge*.
+
+**Episode end.** A collision (two 5 m x 2 m vehicles overlapping in the same lane) or a merge
+failure (the AV reaches the end of the convergence area without having merged) terminates every
+agent; otherwise every agent is truncated at the horizon `min(max_cycles, duration_s / Ts)`. All
+agents stay until then: the agent list never shrinks mid-episode.
+
+**Actions** outside the box are clipped and counted in `infos[agent]["clipped"]` (cumulative
+in the episode); a NaN/inf action, an action of the wrong shape, or a missing or unknown agent
+key raises `ValueError` naming the agent, before any state changes.
+
+**Rewards** (for RL; benchmark scoring never uses them), per agent per step:
+`0.1 * v * Ts` (progress, per m) `- 0.01 * jerk^2 * Ts` (jerk in m/s^3), `-10` to each vehicle
+involved in a collision, and for the AV `+5` on merging and `-10` on a merge failure.
+
+**Infos**: `view` (the named observation, `merge_marl.observation.decode`), `collision`,
+`merged`, `merge_failed` (episode events so far), `clipped`, and `step`. No wall-clock values.
+
+**Seeding**: `reset(seed=k)` draws the scenario's sampled quantities (headways in S1-S3; the
+whole layout in the random family) from `numpy.random.default_rng(k)`; `reset()` without a seed
+continues the generator of the last seeded reset.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from merge_marl import road
+from merge_marl.observation import (
+    AV_OBS_DIM,
+    MV_OBS_DIM,
+    av_observations,
+    decode,
+    mv_observations,
+)
+from merge_marl.scenario import AnyScenario, ScenarioInstance, get_scenario
+from merge_marl.world import World
+
+#: Bound (m, m/s, m/s^2) of every observation entry; positions stay far inside it.
+OBS_BOUND = 1.0e5
+W_PROGRESS = 0.1
+W_JERK = 0.01
+R_COLLISION = -10.0
+R_MERGED = 5.0
+R_MERGE_FAILED = -10.0
+
+AV_ACTION_LOW = np.array([road.A_MIN, -road.VY_MAX], dtype=np.float32)
+AV_ACTION_HIGH = np.array([road.A_MAX, road.VY_MAX], dtype=np.float32)
+MV_ACTION_LOW = np.array([road.A_MIN], dtype=np.float32)
+MV_ACTION_HIGH = np.array([road.A_MAX], dtype=np.float32)
+
+
+def mv_agent(i: int) -> str:
+    """Agent id of the i-th MV (``mv_0`` = the paper's MV1, the rearmost)."""
+    return f"mv_{i}"
+
+
+class MergeParallelEnv(ParallelEnv):
+    """PettingZoo parallel env of the on-ramp merge; see the module docstring for the spec."""
+
+    metadata = {  # noqa: RUF012 - PettingZoo convention
+        "name": "merge_marl_v0",
+        "render_modes": ["human", "rgb_array"],
+        "is_parallelizable": True,
+        "render_fps": 10,
+    }
+
+    def __init__(self, scenario: str | AnyScenario | dict = "S1", max_cycles: int = 300,
+                 render_mode: str | None = None, **overrides: Any) -> None:
+        """``scenario``: a preset name (``S1``, ``S2``, ``S3``, ``random``), a ``.toml``/``.json``
+        path, a mapping of fields or a scenario object; ``overrides`` replace scenario fields
+        (e.g. ``duration_s=20``); ``max_cycles`` caps the episode length in steps."""
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"unknown render_mode {render_mode!r}; "
+                             f"valid: {self.metadata['render_modes']}")
+        if not isinstance(max_cycles, int) or max_cycles < 1:
+            raise ValueError(f"max_cycles must be a positive integer, got {max_cycles!r}")
+        self.scenario = get_scenario(scenario, **overrides)
+        self.max_cycles = max_cycles
+        self.render_mode = render_mode
+        self.n_mv_max = int(self.scenario.n_mv_max)
+        self.possible_agents = ["av_0"] + [mv_agent(i) for i in range(self.n_mv_max)]
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self.agents: list[str] = []
+        self._rng = np.random.default_rng()
+        self.instance: ScenarioInstance | None = None
+        self.world: World | None = None
+        self.av_decision: dict = {}
+        self._renderer = None
+        n = 1 + self.n_mv_max
+        self.state_space = spaces.Box(-np.inf, np.inf, (1 + 4 * n + 5,), np.float32)
+
+    # ------------------------------------------------------------------ spaces
+    @functools.cache  # noqa: B019 - one env, a handful of agents
+    def observation_space(self, agent: str) -> spaces.Box:
+        self._check_agent(agent)
+        dim = AV_OBS_DIM if agent == "av_0" else MV_OBS_DIM
+        return spaces.Box(-OBS_BOUND, OBS_BOUND, (dim,), np.float32)
+
+    @functools.cache  # noqa: B019
+    def action_space(self, agent: str) -> spaces.Box:
+        self._check_agent(agent)
+        if agent == "av_0":
+            return spaces.Box(AV_ACTION_LOW, AV_ACTION_HIGH, dtype=np.float32)
+        return spaces.Box(MV_ACTION_LOW, MV_ACTION_HIGH, dtype=np.float32)
+
+    def _check_agent(self, agent: str) -> None:
+        if agent not in self._index:
+            raise ValueError(f"unknown agent {agent!r}; possible agents: {self.possible_agents}")
+
+    # ------------------------------------------------------------------ API
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self.instance = self.scenario.sample(self._rng)
+        self.world = World.from_instances([self.instance], n_slots=1 + self.n_mv_max)
+        self.agents = self.possible_agents[: 1 + self.instance.n_mv]
+        self.horizon = min(self.max_cycles, round(self.instance.duration_s / road.TS))
+        self._clipped = dict.fromkeys(self.agents, 0)
+        self._merge_rewarded = False
+        self.av_decision = {}
+        obs = self._observations()
+        infos = self._infos(obs)
+        if self.render_mode == "human":
+            self.render()
+        return obs, infos
+
+    def step(self, actions: dict[str, Any]):
+        if self.world is None:
+            raise RuntimeError("call reset() before step()")
+        if not self.agents:
+            raise RuntimeError("the episode is over; call reset()")
+        accel, lateral = self._validated_actions(actions)  # raises before any state change
+        w = self.world
+        a_before = w.a.copy()
+        w.step(accel, lateral)
+        n = len(self.agents)
+        jerk = (w.a[0, :n] - a_before[0, :n]) / road.TS
+        reward = W_PROGRESS * w.v[0, :n] * road.TS - W_JERK * jerk ** 2 * road.TS
+        reward = reward + R_COLLISION * w.crashed[0, :n]  # the episode ends on a collision
+        if w.merged[0] and not self._merge_rewarded:
+            reward[0] += R_MERGED
+            self._merge_rewarded = True
+        if w.merge_failed[0]:
+            reward[0] += R_MERGE_FAILED
+
+        terminated = bool(w.done()[0])
+        truncated = not terminated and int(w.step_count[0]) >= self.horizon
+        obs = self._observations()
+        infos = self._infos(obs)
+        rewards = {a: float(reward[i]) for i, a in enumerate(self.agents)}
+        terminations = dict.fromkeys(self.agents, terminated)
+        truncations = dict.fromkeys(self.agents, truncated)
+        if terminated or truncated:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terminations, truncations, infos
+
+    def _validated_actions(self, actions: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions must be a dict keyed by agent id, got "
+                             f"{type(actions).__name__}")
+        unknown = [a for a in actions if a not in self._clipped]
+        if unknown:
+            raise ValueError(f"unknown agent key(s) {unknown} in actions; live agents: "
+                             f"{self.agents}")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"missing action for agent(s) {missing}")
+        accel = np.zeros((1, 1 + self.n_mv_max))
+        lateral = np.zeros(1)
+        clipped: dict[str, int] = {}
+        for agent in self.agents:
+            space = self.action_space(agent)
+            try:
+                act = np.asarray(actions[agent], dtype=np.float64).reshape(-1)
+            except (TypeError, ValueError):
+                raise ValueError(f"action for agent {agent!r} is not numeric: "
+                                 f"{actions[agent]!r}") from None
+            if act.shape != space.shape:
+                raise ValueError(f"action for agent {agent!r} must have shape {space.shape}, "
+                                 f"got {act.shape}")
+            if not np.all(np.isfinite(act)):
+                raise ValueError(f"action for agent {agent!r} is not finite: {act.tolist()}")
+            low, high = space.low, space.high
+            clipped[agent] = int(np.any((act < low) | (act > high)))
+            act = np.clip(act, low, high)
+            i = self._index[agent]
+            accel[0, i] = act[0]
+            if agent == "av_0":
+                lateral[0] = act[1]
+        for agent, c in clipped.items():
+            self._clipped[agent] += c
+        return accel, lateral
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        w = self.world
+        av = av_observations(w)[0].astype(np.float32)
+        mv = mv_observations(w)[0].astype(np.float32)
+        obs = {"av_0": av}
+        for i, agent in enumerate(self.agents[1:]):
+            obs[agent] = mv[i]
+        return obs
+
+    def _infos(self, obs: dict[str, np.ndarray]) -> dict[str, dict]:
+        w = self.world
+        events = {"collision": bool(w.collided[0]), "merged": bool(w.merged[0]),
+                  "merge_failed": bool(w.merge_failed[0]), "step": int(w.step_count[0])}
+        return {a: {"view": decode(a, obs[a]), "clipped": self._clipped[a], **events}
+                for a in obs}
+
+    def state(self) -> np.ndarray:
+        """Global state: ``[t (s)]`` + per vehicle slot ``[active, s, v, a]`` (AV first) +
+        ``[y, vy, merged, collided, merge_failed]``."""
+        if self.world is None:
+            raise RuntimeError("call reset() before state()")
+        w = self.world
+        per_vehicle = np.stack([w.active[0], w.s[0], w.v[0], w.a[0]], axis=1).reshape(-1)
+        tail = [w.y[0], w.vy[0], w.merged[0], w.collided[0], w.merge_failed[0]]
+        return np.concatenate(([w.step_count[0] * road.TS], per_vehicle, tail)).astype(np.float32)
+
+    def set_av_decision(self, decision: dict) -> None:
+        """Tell the renderer what the AV's policy decided (its ``last_decision``)."""
+        self.av_decision = dict(decision or {})
+
+    def render(self):
+        if self.render_mode is None:
+            import gymnasium
+            gymnasium.logger.warn("render() called without a render_mode; pass render_mode="
+                                  "'rgb_array' or 'human' to the env")
+            return None
+        if self.world is None:
+            raise RuntimeError("call reset() before render()")
+        from merge_marl.rendering import Renderer  # matplotlib only when rendering
+        if self._renderer is None:
+            self._renderer = Renderer()
+        frame = self._renderer.frame(self.world, self.instance, self.av_decision)
+        if self.render_mode == "rgb_array":
+            return frame
+        self._renderer.show(frame)
+        return None
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def parallel_env(scenario: str | AnyScenario | dict = "S1", max_cycles: int = 300,
+                 render_mode: str | None = None, **overrides: Any) -> MergeParallelEnv:
+    """The parallel env (see :class:`MergeParallelEnv`)."""
+    return MergeParallelEnv(scenario, max_cycles=max_cycles, render_mode=render_mode, **overrides)
+
+
+def raw_env(scenario: str | AnyScenario | dict = "S1", max_cycles: int = 300,
+            render_mode: str | None = None, **overrides: Any):
+    """The AEC form without PettingZoo's order-enforcing wrapper."""
+    from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+    return parallel_to_aec_wrapper(parallel_env(scenario, max_cycles, render_mode, **overrides))
+
+
+def env(scenario: str | AnyScenario | dict = "S1", max_cycles: int = 300,
+        render_mode: str | None = None, **overrides: Any):
+    """The AEC form (``pettingzoo.utils.parallel_to_aec``), for PettingZoo's AEC test suite."""
+    from pettingzoo.utils import parallel_to_aec
+    return parallel_to_aec(parallel_env(scenario, max_cycles, render_mode, **overrides))

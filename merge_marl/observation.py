@@ -1,0 +1,139 @@
+"""Observation layouts (fixed, documented) and their batched builders and decoder.
+
+Every agent observes a flat ``float32`` vector. Positions ``s`` are absolute, in m along the
+vehicle's own lane with the merge point at 0 (the AV's ``s`` is its projected position on the
+main road); speeds in m/s; accelerations in m/s^2 (the one applied in the last step).
+
+**AV** (``av_0``), length ``6 + 5 * K`` (``K = AV_SLOTS = 10``)::
+
+    0 s   1 v   2 a   3 y (lateral offset, m)   4 conv_remaining (m to the end of the
+    convergence area)   5 merged (0/1)
+    then K slots, the nearest MVs by |s_mv - s_av|, nearest first, each
+    [present (0/1), id (MV index i of mv_i), s, v, a]; absent slots are all zero.
+
+**MV** (``mv_i``), length 17::
+
+    0 s  1 v  2 a
+    3 leader_present  4 leader_s  5 leader_v  6 leader_a      (vehicle ahead in the main lane,
+    7 follower_present 8 follower_s 9 follower_v 10 follower_a  the AV counts once merged)
+    11 av_s  12 av_v  13 av_a  14 av_y  15 av_signal  16 av_in_main
+
+``av_signal`` is the AV's turn signal: on (1) while the AV has not yet merged. No field reveals a
+driving style: planners work only from what their agent observes.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from merge_marl.world import World
+
+AV_SLOTS = 10
+AV_EGO_FIELDS = ("s", "v", "a", "y", "conv_remaining", "merged")
+AV_SLOT_FIELDS = ("present", "id", "s", "v", "a")
+AV_OBS_DIM = len(AV_EGO_FIELDS) + len(AV_SLOT_FIELDS) * AV_SLOTS
+
+MV_FIELDS = (
+    "s", "v", "a",
+    "leader_present", "leader_s", "leader_v", "leader_a",
+    "follower_present", "follower_s", "follower_v", "follower_a",
+    "av_s", "av_v", "av_a", "av_y", "av_signal", "av_in_main",
+)
+MV_OBS_DIM = len(MV_FIELDS)
+MV_INDEX = {name: i for i, name in enumerate(MV_FIELDS)}
+AV_INDEX = {name: i for i, name in enumerate(AV_EGO_FIELDS)}
+
+
+def _neighbour_block(world: World, idx: np.ndarray) -> np.ndarray:
+    """``(B, N, 4)``: [present, s, v, a] of the vehicles ``idx`` (-1 = none, all zero)."""
+    present = idx >= 0
+    safe = np.maximum(idx, 0)
+    block = np.stack([
+        present.astype(float),
+        np.take_along_axis(world.s, safe, axis=1),
+        np.take_along_axis(world.v, safe, axis=1),
+        np.take_along_axis(world.a, safe, axis=1),
+    ], axis=-1)
+    return block * present[..., None]
+
+
+def mv_observations(world: World) -> np.ndarray:
+    """``(B, N - 1, MV_OBS_DIM)`` float64 observations of every MV slot (padding included)."""
+    B, N = world.s.shape
+    out = np.empty((B, N - 1, MV_OBS_DIM))
+    out[..., 0] = world.s[:, 1:]
+    out[..., 1] = world.v[:, 1:]
+    out[..., 2] = world.a[:, 1:]
+    out[..., 3:7] = _neighbour_block(world, world.leader[:, 1:])
+    out[..., 7:11] = _neighbour_block(world, world.follower[:, 1:])
+    out[..., 11] = world.s[:, :1]
+    out[..., 12] = world.v[:, :1]
+    out[..., 13] = world.a[:, :1]
+    out[..., 14] = world.y[:, None]
+    out[..., 15] = (~world.merged)[:, None]
+    out[..., 16] = world.merged[:, None]
+    return out
+
+
+def av_observations(world: World) -> np.ndarray:
+    """``(B, AV_OBS_DIM)`` float64 observations of the AV."""
+    B, N = world.s.shape
+    out = np.zeros((B, AV_OBS_DIM))
+    out[:, 0] = world.s[:, 0]
+    out[:, 1] = world.v[:, 0]
+    out[:, 2] = world.a[:, 0]
+    out[:, 3] = world.y
+    out[:, 4] = world.conv_length - world.s[:, 0]
+    out[:, 5] = world.merged
+    dist = np.abs(world.s[:, 1:] - world.s[:, :1])
+    dist = np.where(world.active[:, 1:], dist, np.inf)
+    k = min(AV_SLOTS, N - 1)
+    order = np.argsort(dist, axis=1, kind="stable")[:, :k]
+    present = np.take_along_axis(np.isfinite(dist), order, axis=1)
+    veh = order + 1
+    slots = np.stack([
+        present.astype(float),
+        order.astype(float),
+        np.take_along_axis(world.s, veh, axis=1),
+        np.take_along_axis(world.v, veh, axis=1),
+        np.take_along_axis(world.a, veh, axis=1),
+    ], axis=-1) * present[..., None]
+    start = len(AV_EGO_FIELDS)
+    out[:, start:start + k * len(AV_SLOT_FIELDS)] = slots.reshape(B, -1)
+    return out
+
+
+def is_av(agent: str) -> bool:
+    """True for the AV's agent id (``av_0``)."""
+    return agent.startswith("av_")
+
+
+def decode(agent: str, obs: np.ndarray) -> dict[str, Any]:
+    """The named view of one agent's observation.
+
+    AV: the ego fields plus ``"mvs"``, a list of dicts (``id``, ``s``, ``v``, ``a``) of the
+    present slots, nearest first. MV: a dict of :data:`MV_FIELDS` with booleans for the flags.
+    """
+    obs = np.asarray(obs, dtype=float)
+    if is_av(agent):
+        if obs.shape != (AV_OBS_DIM,):
+            raise ValueError(f"AV observation must have shape ({AV_OBS_DIM},), got {obs.shape}")
+        view: dict[str, Any] = {name: float(obs[i]) for i, name in enumerate(AV_EGO_FIELDS)}
+        view["merged"] = bool(obs[5] > 0.5)
+        slots = obs[len(AV_EGO_FIELDS):].reshape(AV_SLOTS, len(AV_SLOT_FIELDS))
+        view["mvs"] = [
+            {"id": int(row[1]), "agent": f"mv_{int(row[1])}", "s": float(row[2]),
+             "v": float(row[3]), "a": float(row[4])}
+            for row in slots if row[0] > 0.5
+        ]
+        return view
+    if agent.startswith("mv_"):
+        if obs.shape != (MV_OBS_DIM,):
+            raise ValueError(f"MV observation must have shape ({MV_OBS_DIM},), got {obs.shape}")
+        view = {name: float(obs[i]) for i, name in enumerate(MV_FIELDS)}
+        for flag in ("leader_present", "follower_present", "av_signal", "av_in_main"):
+            view[flag] = bool(obs[MV_INDEX[flag]] > 0.5)
+        return view
+    raise ValueError(f"unknown agent {agent!r}: expected 'av_0' or 'mv_<i>'")

@@ -1,0 +1,98 @@
+"""The policy interface and the registry (entry-point group ``merge_marl.policies``).
+
+A policy drives one agent from that agent's observation only::
+
+    class MyPlanner:
+        role = "av"                      # "av" or "mv": which agents it can drive
+        description = "one line for `merge-marl list`"
+        def reset(self, agent: str, seed: int | None) -> None: ...
+        def act(self, obs: np.ndarray) -> np.ndarray: ...
+        last_decision: dict              # optional: what it decided and why (recorded)
+
+Register it at run time with :func:`register_policy`, or from another package through the
+entry-point group ``merge_marl.policies`` (``name = "pkg.module:Factory"``); the factory is
+called with the keyword arguments of :func:`make_policy`. The built-in policies are registered
+the same way, in this project's ``pyproject.toml``, so the core never imports them eagerly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from importlib import metadata
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+ENTRY_POINT_GROUP = "merge_marl.policies"
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """Drives one agent. ``act`` gets that agent's flat observation and returns its action
+    (AV: ``[longitudinal acceleration m/s^2, lateral speed m/s]``; MV: ``[acceleration]``)."""
+
+    def reset(self, agent: str, seed: int | None) -> None: ...
+
+    def act(self, obs: np.ndarray) -> np.ndarray: ...
+
+
+class UnknownPolicyError(ValueError):
+    """A policy name that no registration provides."""
+
+
+_runtime: dict[str, Callable[..., Policy]] = {}
+
+
+def register_policy(name: str, factory: Callable[..., Policy], *, overwrite: bool = False) -> None:
+    """Register ``factory`` (a class or callable returning a :class:`Policy`) under ``name``."""
+    if not overwrite and name in _registry():
+        raise ValueError(f"policy {name!r} is already registered")
+    _runtime[name] = factory
+
+
+def _entry_points() -> dict[str, metadata.EntryPoint]:
+    return {ep.name: ep for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def _registry() -> dict[str, Callable[..., Policy] | metadata.EntryPoint]:
+    reg: dict[str, Any] = dict(_entry_points())
+    reg.update(_runtime)
+    return reg
+
+
+def list_policies(role: str | None = None) -> list[str]:
+    """Sorted names of the registered policies; ``role="av"``/``"mv"`` filters by role
+    (which loads the policies' modules)."""
+    names = sorted(_registry())
+    if role is None:
+        return names
+    return [n for n in names if policy_info(n)["role"] == role]
+
+
+def get_factory(name: str) -> Callable[..., Policy]:
+    """The factory registered under ``name``; :class:`UnknownPolicyError` lists valid names."""
+    reg = _registry()
+    if name not in reg:
+        raise UnknownPolicyError(f"unknown policy {name!r}; registered policies: {sorted(reg)}")
+    target = reg[name]
+    if isinstance(target, metadata.EntryPoint):
+        return target.load()
+    return target
+
+
+def policy_info(name: str) -> dict[str, str]:
+    """``{"name", "role", "description"}`` of a registered policy."""
+    factory = get_factory(name)
+    doc = (getattr(factory, "description", None) or (factory.__doc__ or "").strip()
+           .split("\n")[0])
+    return {"name": name, "role": getattr(factory, "role", "av"), "description": doc}
+
+
+def make_policy(name: str | Policy, **kwargs: Any) -> Policy:
+    """Build the policy registered under ``name`` with ``kwargs`` (an instance passes through)."""
+    if not isinstance(name, str):
+        if not isinstance(name, Policy):
+            raise TypeError(f"expected a policy name or an object with reset() and act(), "
+                            f"got {type(name).__name__}")
+        return name
+    return get_factory(name)(**kwargs)

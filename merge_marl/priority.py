@@ -1,0 +1,84 @@
+"""The merging priority queue (paper Algorithm 1), shared by every AV planner.
+
+Vehicles are ordered by projected arrival time at the conflict point (the merge point while the
+AV is upstream of it, the AV's own position once it is in the convergence area; see
+:func:`merge_marl.games.game_distances`), at current speeds. The AV plays against the MV
+immediately behind it in that order. Yielding to an MV moves the AV behind it for good: the MVs
+the AV has yielded to are ahead of it in the queue whatever their arrival times, and the next
+game is with the next MV. Everything comes from the AV's own observation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from merge_marl import games
+from merge_marl.observation import AV_EGO_FIELDS, AV_SLOT_FIELDS, AV_SLOTS
+
+
+@dataclass(frozen=True)
+class Observed:
+    """The AV's observation unpacked: ego ``s, v, a, y`` and the present MVs' arrays."""
+
+    s: float
+    v: float
+    a: float
+    y: float
+    conv_remaining: float
+    merged: bool
+    ids: np.ndarray  # MV indices (int)
+    mv_s: np.ndarray
+    mv_v: np.ndarray
+    mv_a: np.ndarray
+
+
+def unpack_av_obs(obs: np.ndarray) -> Observed:
+    """Split an AV observation into ego values and arrays over the present MV slots."""
+    obs = np.asarray(obs, dtype=float)
+    slots = obs[len(AV_EGO_FIELDS):].reshape(AV_SLOTS, len(AV_SLOT_FIELDS))
+    present = slots[:, 0] > 0.5
+    rows = slots[present]
+    return Observed(s=float(obs[0]), v=float(obs[1]), a=float(obs[2]), y=float(obs[3]),
+                    conv_remaining=float(obs[4]), merged=bool(obs[5] > 0.5),
+                    ids=rows[:, 1].astype(int), mv_s=rows[:, 2], mv_v=rows[:, 3], mv_a=rows[:, 4])
+
+
+def arrival_times(o: Observed) -> tuple[float, np.ndarray]:
+    """Projected arrival times (s) at the conflict point: the AV's and each observed MV's."""
+    d_av, v_av, d_mv, v_mv = games.game_distances(o.s, o.v, o.mv_s, o.mv_v)
+    return float(d_av / v_av), d_mv / v_mv
+
+
+@dataclass
+class PriorityQueue:
+    """Algorithm 1's queue state across steps: the MVs the AV has yielded to."""
+
+    yielded: set[int] = field(default_factory=set)
+
+    def reset(self) -> None:
+        self.yielded.clear()
+
+    def opponent(self, o: Observed) -> int | None:
+        """MV index of the AV's current opponent, or None (the AV leads the queue)."""
+        if o.merged or len(o.ids) == 0:
+            return None
+        t_av, t_mv = arrival_times(o)
+        candidates = (t_mv > t_av) & ~np.isin(o.ids, list(self.yielded))
+        if not candidates.any():
+            return None
+        return int(o.ids[candidates][np.argmin(t_mv[candidates])])
+
+    def yield_to(self, mv_id: int) -> None:
+        """The AV yields to ``mv_id``: it moves behind that MV in the queue."""
+        self.yielded.add(int(mv_id))
+
+    def order(self, o: Observed) -> list[str]:
+        """The queue as agent ids, first to arrive first (``av_0`` included)."""
+        t_av, t_mv = arrival_times(o)
+        keys = {f"mv_{i}": float(t) for i, t in zip(o.ids, t_mv, strict=True)}
+        # yielded-to MVs rank ahead of the AV whatever their projected times
+        ahead_t = [keys[f"mv_{i}"] for i in self.yielded if f"mv_{i}" in keys]
+        keys["av_0"] = max([t_av, *[t + 1e-9 for t in ahead_t]])
+        return sorted(keys, key=lambda a: (keys[a], a))

@@ -1,0 +1,29 @@
+"""Road geometry and vehicle constants shared by the simulator, the policies and the metrics.
+
+Coordinates (DESIGN.md section 3): every vehicle has a longitudinal position ``s`` (m) along its
+own lane, measured at the vehicle's centre, with the merge point (the intersection of the ramp
+and main-road centre lines) at ``s = 0``; upstream is negative, so the distance to the merge
+point is ``d = -s``. The AV's ``s`` is therefore also its projected position on the main road.
+
+The convergence area (acceleration lane) runs from ``s = 0`` to ``s = conv_length``. The AV has a
+lateral offset ``y`` (m) from the ramp-lane centre toward the main lane; the main-lane centre is at
+``y = LANE_WIDTH``, and the AV occupies the main lane once ``y >= MAIN_LANE_Y``.
+"""
+
+from __future__ import annotations
+
+#: Simulation step (s). Fixed: every planner and metric assumes it.
+TS: float = 0.1
+#: Lane width (m).
+LANE_WIDTH: float = 3.5
+#: Lateral offset (m) from which the AV occupies the main lane (half a lane).
+MAIN_LANE_Y: float = LANE_WIDTH / 2.0
+#: Vehicle length and width (m); every vehicle is a 5 m x 2 m rectangle.
+VEHICLE_LENGTH: float = 5.0
+VEHICLE_WIDTH: float = 2.0
+#: Default length of the convergence area (m).
+CONV_LENGTH: float = 100.0
+#: Longitudinal acceleration bounds (m/s^2) and the AV's lateral speed bound (m/s).
+A_MIN: float = -6.0
+A_MAX: float = 3.0
+VY_MAX: float = 1.5

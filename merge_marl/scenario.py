@@ -1,0 +1,339 @@
+"""Scenarios: plain, validated data describing an episode's initial state and horizon.
+
+Two kinds, both with ``sample(rng) -> ScenarioInstance`` (the concrete initial state):
+
+* :class:`Scenario` -- a fixed layout (paper Table II): MV distances, speeds and time headways,
+  where a headway may be drawn from ``N(mean, std^2)`` (clipped to ``headway_clip``) with the
+  episode's seed. Presets ``S1``, ``S2``, ``S3`` (DESIGN.md section 4).
+* :class:`RandomScenario` -- the ``random`` family for robustness runs; see its docstring for
+  the sampling ranges.
+
+Files: :func:`load_scenario` reads TOML or JSON whose keys are the dataclass fields (plus
+``family = "random"`` for the random family). Every field is validated; an error names the
+field and the bad value.
+
+MV numbering: ``mv_0`` is the paper's MV1 (the rearmost, farthest from the merge point) and
+``mv_{n-1}`` the platoon leader (MV5 in the presets). All distances ``d`` are to the merge
+point, positive upstream (``s = -d``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from merge_marl import road
+
+
+class ScenarioError(ValueError):
+    """A scenario name, file or field is invalid. The message names the problem."""
+
+
+def omega_from_headway(T: np.ndarray | float) -> np.ndarray | float:
+    """Driving style ``omega(T) = clip((2.5 - T) / 2, 0.05, 0.95)`` (weight on efficiency).
+
+    ``T`` is the IDM time headway (s). T = 1 gives 0.75 (aggressive), T = 2 gives 0.25
+    (conservative). This is the MV's ground truth for the style estimators.
+    """
+    return np.clip((2.5 - np.asarray(T, dtype=float)) / 2.0, 0.05, 0.95)
+
+
+@dataclass(frozen=True)
+class ScenarioInstance:
+    """A concrete initial state. Index 0 is the AV, indices 1..n the MVs (mv_0 first).
+
+    ``s``, ``v`` in m and m/s; ``headway`` (s) and ``omega`` per MV; ``conv_length`` (m);
+    ``duration_s`` (s).
+    """
+
+    name: str
+    s: np.ndarray
+    v: np.ndarray
+    headway: np.ndarray
+    omega: np.ndarray
+    conv_length: float
+    duration_s: float
+
+    @property
+    def n_mv(self) -> int:
+        return len(self.headway)
+
+
+def _check(cond: bool, field_name: str, value: Any, requirement: str) -> None:
+    if not cond:
+        raise ScenarioError(f"scenario field '{field_name}' {requirement}, got {value!r}")
+
+
+def _finite(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _validate_common(sc: Scenario | RandomScenario) -> None:
+    _check(isinstance(sc.name, str) and sc.name != "", "name", sc.name,
+           "must be a non-empty string")
+    _check(_finite(sc.duration_s) and 0 < sc.duration_s <= 600, "duration_s", sc.duration_s,
+           "must be in (0, 600] s")
+    _check(_finite(sc.conv_length) and 10 <= sc.conv_length <= 1000, "conv_length",
+           sc.conv_length, "must be in [10, 1000] m")
+    lo, hi = sc.headway_clip
+    _check(_finite(lo) and _finite(hi) and 0.1 <= lo <= hi <= 10, "headway_clip",
+           sc.headway_clip, "must be (lo, hi) with 0.1 <= lo <= hi <= 10 s")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A fixed scenario layout (paper Table II).
+
+    Fields (units): ``mv_distances`` (m to the merge point, MV1 = mv_0 first), ``mv_speeds``
+    (m/s), ``mv_headway_mean`` and ``mv_headway_std`` (s; std 0 means fixed), ``av_distance``
+    (m), ``av_speed`` (m/s), ``duration_s`` (s), ``conv_length`` (m), ``headway_clip`` (s).
+    """
+
+    name: str
+    mv_distances: tuple[float, ...]
+    mv_speeds: tuple[float, ...]
+    mv_headway_mean: tuple[float, ...]
+    mv_headway_std: tuple[float, ...]
+    av_distance: float = 110.0
+    av_speed: float = 10.0
+    duration_s: float = 30.0
+    conv_length: float = road.CONV_LENGTH
+    headway_clip: tuple[float, float] = (0.5, 3.0)
+
+    def __post_init__(self) -> None:
+        for name in ("mv_distances", "mv_speeds", "mv_headway_mean", "mv_headway_std",
+                     "headway_clip"):
+            value = getattr(self, name)
+            if isinstance(value, list):
+                object.__setattr__(self, name, tuple(value))
+        self.validate()
+
+    @property
+    def n_mv(self) -> int:
+        return len(self.mv_distances)
+
+    @property
+    def n_mv_max(self) -> int:
+        return self.n_mv
+
+    def validate(self) -> None:
+        """Raise :class:`ScenarioError` naming the first invalid field."""
+        _validate_common(self)
+        n = len(self.mv_distances)
+        _check(1 <= n <= 20, "mv_distances", self.mv_distances, "must list 1 to 20 MVs")
+        for name in ("mv_speeds", "mv_headway_mean", "mv_headway_std"):
+            _check(len(getattr(self, name)) == n, name, getattr(self, name),
+                   f"must have one entry per MV ({n})")
+        for i in range(n):
+            d, v = self.mv_distances[i], self.mv_speeds[i]
+            m, sd = self.mv_headway_mean[i], self.mv_headway_std[i]
+            _check(_finite(d) and -1000 <= d <= 2000, f"mv_distances[{i}]", d,
+                   "must be a finite distance in [-1000, 2000] m")
+            _check(_finite(v) and 0 <= v <= 60, f"mv_speeds[{i}]", v, "must be in [0, 60] m/s")
+            _check(_finite(m) and m > 0, f"mv_headway_mean[{i}]", m, "must be > 0 s")
+            _check(_finite(sd) and sd >= 0, f"mv_headway_std[{i}]", sd, "must be >= 0 s")
+        for i in range(n - 1):
+            gap = self.mv_distances[i] - self.mv_distances[i + 1]
+            _check(gap >= road.VEHICLE_LENGTH, f"mv_distances[{i}]", self.mv_distances[i],
+                   f"must be at least {road.VEHICLE_LENGTH} m upstream of mv_distances[{i + 1}] "
+                   "(MVs are listed rearmost first and may not overlap)")
+        _check(_finite(self.av_distance) and 0 < self.av_distance <= 2000, "av_distance",
+               self.av_distance, "must be in (0, 2000] m (the AV starts on the ramp)")
+        _check(_finite(self.av_speed) and 0 <= self.av_speed <= 60, "av_speed", self.av_speed,
+               "must be in [0, 60] m/s")
+
+    def sample(self, rng: np.random.Generator) -> ScenarioInstance:
+        """Draw the sampled headways from ``rng`` and return the concrete initial state."""
+        mean = np.asarray(self.mv_headway_mean, dtype=float)
+        std = np.asarray(self.mv_headway_std, dtype=float)
+        draws = rng.standard_normal(self.n_mv)  # always drawn: same stream for every layout
+        headway = np.clip(mean + std * draws, *self.headway_clip)
+        s = np.concatenate(([-self.av_distance], -np.asarray(self.mv_distances, dtype=float)))
+        v = np.concatenate(([self.av_speed], np.asarray(self.mv_speeds, dtype=float)))
+        return ScenarioInstance(self.name, s, v, headway, omega_from_headway(headway),
+                                float(self.conv_length), float(self.duration_s))
+
+
+@dataclass(frozen=True)
+class RandomScenario:
+    """The ``random`` family: a different layout per seed, within these ranges.
+
+    * number of MVs uniform in ``[n_mv_min, n_mv_max]`` (default 2..10);
+    * platoon speed ``U(speed_range)``, each MV's speed that plus ``U(-1, 1)`` m/s;
+    * time headways ``U(headway_clip)`` (s);
+    * platoon leader at ``U(leader_distance_range)`` m from the merge point; each following MV
+      ``VEHICLE_LENGTH + 2 m + v_i * T_i + U(0, extra_gap_max)`` m behind its leader (an
+      IDM-comfortable gap, so MVs start collision-free);
+    * AV at ``U(av_distance_range)`` m on the ramp with speed ``U(speed_range)``.
+    """
+
+    name: str = "random"
+    n_mv_min: int = 2
+    n_mv_max: int = 10
+    speed_range: tuple[float, float] = (8.0, 13.0)
+    leader_distance_range: tuple[float, float] = (30.0, 90.0)
+    extra_gap_max: float = 25.0
+    av_distance_range: tuple[float, float] = (60.0, 160.0)
+    duration_s: float = 30.0
+    conv_length: float = road.CONV_LENGTH
+    headway_clip: tuple[float, float] = (0.5, 3.0)
+
+    def __post_init__(self) -> None:
+        for name in ("speed_range", "leader_distance_range", "av_distance_range", "headway_clip"):
+            value = getattr(self, name)
+            if isinstance(value, list):
+                object.__setattr__(self, name, tuple(value))
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise :class:`ScenarioError` naming the first invalid field."""
+        _validate_common(self)
+        _check(isinstance(self.n_mv_min, int) and 1 <= self.n_mv_min, "n_mv_min", self.n_mv_min,
+               "must be an integer >= 1")
+        _check(isinstance(self.n_mv_max, int) and self.n_mv_min <= self.n_mv_max <= 20,
+               "n_mv_max", self.n_mv_max, "must be an integer in [n_mv_min, 20]")
+        for name, lo_ok in (("speed_range", 0.0), ("leader_distance_range", 0.0),
+                            ("av_distance_range", 1.0)):
+            lo, hi = getattr(self, name)
+            _check(_finite(lo) and _finite(hi) and lo_ok <= lo <= hi, name, (lo, hi),
+                   f"must be (lo, hi) with {lo_ok} <= lo <= hi")
+        _check(_finite(self.extra_gap_max) and self.extra_gap_max >= 0, "extra_gap_max",
+               self.extra_gap_max, "must be >= 0 m")
+
+    def sample(self, rng: np.random.Generator) -> ScenarioInstance:
+        n = int(rng.integers(self.n_mv_min, self.n_mv_max + 1))
+        v_platoon = rng.uniform(*self.speed_range)
+        v_mv = np.maximum(v_platoon + rng.uniform(-1.0, 1.0, n), 0.0)
+        headway = rng.uniform(*self.headway_clip, n)
+        extra = rng.uniform(0.0, self.extra_gap_max, n)
+        d = np.empty(n)
+        d[n - 1] = rng.uniform(*self.leader_distance_range)
+        for i in range(n - 2, -1, -1):  # mv_i follows mv_{i+1}
+            d[i] = d[i + 1] + road.VEHICLE_LENGTH + 2.0 + v_mv[i] * headway[i] + extra[i]
+        d_av = rng.uniform(*self.av_distance_range)
+        v_av = rng.uniform(*self.speed_range)
+        s = np.concatenate(([-d_av], -d))
+        v = np.concatenate(([v_av], v_mv))
+        return ScenarioInstance(self.name, s, v, headway, omega_from_headway(headway),
+                                float(self.conv_length), float(self.duration_s))
+
+
+AnyScenario = Scenario | RandomScenario
+
+_TABLE_II_D = (173.2, 147.4, 121.6, 85.5, 70.0)
+_TABLE_II_V = (10.0,) * 5
+
+PRESETS: dict[str, AnyScenario] = {
+    "S1": Scenario("S1", _TABLE_II_D, _TABLE_II_V, (2, 2, 1, 1, 2), (0, 0, 0.5, 0, 0)),
+    "S2": Scenario("S2", _TABLE_II_D, _TABLE_II_V, (2, 2, 2, 1, 2), (0, 0, 0.5, 0, 0)),
+    "S3": Scenario("S3", _TABLE_II_D, _TABLE_II_V, (1,) * 5, (0.5,) * 5),
+    "random": RandomScenario(),
+}
+
+SCENARIO_DESCRIPTIONS: dict[str, str] = {
+    "S1": "Table II S-I: MV3 aggressive ~ N(1, 0.5^2) s, MV4 T = 1 s, others T = 2 s",
+    "S2": "Table II S-II: MV3 conservative ~ N(2, 0.5^2) s, MV4 T = 1 s, others T = 2 s",
+    "S3": "Table II S-III: every MV aggressive ~ N(1, 0.5^2) s",
+    "random": "random family: 2..10 MVs, random positions, speeds and headways",
+}
+
+
+def list_scenarios() -> list[str]:
+    """Names of the built-in scenarios."""
+    return list(PRESETS)
+
+
+def _from_mapping(data: Mapping[str, Any], source: str) -> AnyScenario:
+    data = dict(data)
+    family = data.pop("family", "fixed")
+    cls: type[Scenario] | type[RandomScenario]
+    if family == "fixed":
+        cls = Scenario
+    elif family == "random":
+        cls = RandomScenario
+    else:
+        raise ScenarioError(f"{source}: scenario field 'family' must be 'fixed' or 'random', "
+                            f"got {family!r}")
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ScenarioError(f"{source}: unknown scenario field(s) {unknown}; "
+                            f"valid fields: {sorted(known)}")
+    data.setdefault("name", Path(source).stem if source != "<mapping>" else "custom")
+    try:
+        return cls(**data)
+    except TypeError as exc:  # a required field is missing
+        raise ScenarioError(f"{source}: {exc}") from None
+    except ScenarioError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+
+
+def load_scenario(path: str | Path) -> AnyScenario:
+    """Load a scenario from a ``.toml`` or ``.json`` file (keys = the dataclass fields)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"scenario file not found: {path}")
+    text = path.read_text()
+    try:
+        if path.suffix == ".toml":
+            data = tomllib.loads(text)
+        elif path.suffix == ".json":
+            data = json.loads(text)
+        else:
+            raise ScenarioError(f"scenario file {path} must end in .toml or .json")
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
+        raise ScenarioError(f"scenario file {path} is not valid {path.suffix[1:]}: {exc}") from None
+    if not isinstance(data, dict):
+        raise ScenarioError(f"scenario file {path} must hold a table/object of fields")
+    return _from_mapping(data, str(path))
+
+
+def get_scenario(spec: str | Path | Mapping[str, Any] | AnyScenario,
+                 **overrides: Any) -> AnyScenario:
+    """Resolve a preset name, a file path, a mapping of fields or a scenario object.
+
+    ``overrides`` replace fields (e.g. ``duration_s=20``) and are validated like the rest.
+    """
+    if isinstance(spec, Scenario | RandomScenario):
+        sc = spec
+    elif isinstance(spec, Mapping):
+        sc = _from_mapping(spec, "<mapping>")
+    elif isinstance(spec, str) and spec in PRESETS:
+        sc = PRESETS[spec]
+    elif isinstance(spec, str | Path) and Path(spec).suffix in (".toml", ".json"):
+        sc = load_scenario(spec)
+    else:
+        raise ScenarioError(f"unknown scenario {spec!r}; valid names: {list_scenarios()} "
+                            "or a path to a .toml/.json scenario file")
+    if overrides:
+        known = {f.name for f in dataclasses.fields(sc)}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise ScenarioError(f"unknown scenario override(s) {unknown}; "
+                                f"valid fields: {sorted(known)}")
+        sc = dataclasses.replace(sc, **overrides)
+    return sc
+
+
+__all__ = [
+    "PRESETS",
+    "SCENARIO_DESCRIPTIONS",
+    "AnyScenario",
+    "RandomScenario",
+    "Scenario",
+    "ScenarioError",
+    "ScenarioInstance",
+    "field",
+    "get_scenario",
+    "list_scenarios",
+    "load_scenario",
+    "omega_from_headway",
+]

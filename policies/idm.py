@@ -1,0 +1,52 @@
+"""IDM main-road vehicle policy with a sampled driving style, reacting to the AV.
+
+The arithmetic is :func:`merge_marl.idm.mv_acceleration` (shared with the vector env); this class
+adds the MV's own style and the 0.5 s reaction delay (the MV acts on the observation it received
+``reaction_delay`` seconds ago; before that much history exists, on its first observation).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from merge_marl.idm import DECISION_RULES, DelayLine, IDMParams, mv_acceleration
+from merge_marl.scenario import omega_from_headway
+
+
+class IDMPolicy:
+    """IDM MV with headway-derived style; yields or accelerates against a cut-in."""
+
+    role = "mv"
+    description = "IDM main-road driver (style from its time headway), reactive to the AV's cut-in"
+
+    def __init__(self, headway: float = 1.5, omega: float | None = None, rule: str = "game",
+                 params: IDMParams | None = None, **idm_overrides: float) -> None:
+        """``headway``: IDM time headway T (s); ``omega``: style (default ``omega(T)``);
+        ``rule``: ``"game"`` (best response in the 2x2 game) or ``"gap"`` (gap acceptance);
+        ``params``/``idm_overrides``: IDM parameters (:class:`merge_marl.idm.IDMParams`)."""
+        if rule not in DECISION_RULES:
+            raise ValueError(f"unknown MV decision rule {rule!r}; valid: {list(DECISION_RULES)}")
+        if not np.isfinite(headway) or headway <= 0:
+            raise ValueError(f"headway must be a positive number of seconds, got {headway!r}")
+        base = params or IDMParams()
+        self.params = IDMParams(**{**base.__dict__, **idm_overrides}) if idm_overrides else base
+        self.headway = float(headway)
+        self.omega = float(omega_from_headway(headway) if omega is None else omega)
+        self.rule = rule
+        self._delay = DelayLine(self.params.delay_steps)
+        self.agent: str | None = None
+        self.last_decision: dict = {}
+
+    def reset(self, agent: str, seed: int | None = None) -> None:
+        self.agent = agent
+        self._delay.reset()
+        self.last_decision = {}
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        perceived = self._delay.push(obs)
+        accel, reactive, yielding = mv_acceleration(perceived, self.headway, self.omega,
+                                                    self.params, self.rule)
+        self.last_decision = {"reactive": bool(reactive),
+                              "decision": ("yield" if yielding else "accelerate") if reactive
+                              else "follow"}
+        return np.array([accel], dtype=np.float32)
