@@ -25,6 +25,7 @@ collision-free with its real leader), capped at ``a_max``.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -57,35 +58,102 @@ class IDMParams:
         return round(self.reaction_delay / road.TS)
 
 
-def idm_acceleration(v, gap, dv, T, p: IDMParams, v0=None):
-    """IDM acceleration (m/s^2). ``gap`` may be ``inf`` (free road); arrays broadcast."""
-    v0 = p.v0 if v0 is None else v0
-    ratio = np.asarray(v, dtype=float) / v0
-    free = ratio ** p.delta if isinstance(p.delta, float) else _ipow(ratio, p.delta)
-    s_star = p.s0 + np.maximum(0.0, v * T + v * dv / (2.0 * np.sqrt(p.a_max * p.b)))
-    g = np.maximum(gap, MIN_GAP)
-    interaction = np.where(np.isfinite(g), (s_star / g) ** 2, 0.0)
-    return p.a_max * (1.0 - free - interaction)
+class _ScalarOps:
+    """Python-float backend: a single MV's step costs microseconds instead of NumPy overhead."""
+
+    maximum = staticmethod(max)
+    minimum = staticmethod(min)
+    sqrt = staticmethod(math.sqrt)
+
+    @staticmethod
+    def where(cond, x, y):
+        return x if cond else y
 
 
-def _ipow(x: np.ndarray, n: int) -> np.ndarray:
-    """Integer power by repeated multiplication (exact and shape-independent)."""
-    out = np.ones_like(x)
-    for _ in range(n):
+class _ArrayOps:
+    """NumPy backend for batches. Same operations in the same order as :class:`_ScalarOps`, so
+    both give bit-identical IEEE-754 results (``+ - * /`` and ``sqrt`` are correctly rounded)."""
+
+    maximum = staticmethod(np.maximum)
+    minimum = staticmethod(np.minimum)
+    sqrt = staticmethod(np.sqrt)
+    where = staticmethod(np.where)
+
+
+def _ipow(x, n: int):
+    """Integer power by repeated multiplication (identical for floats and arrays)."""
+    out = x
+    for _ in range(n - 1):
         out = out * x
     return out
 
 
-def challenged(obs: np.ndarray) -> np.ndarray:
-    """True where the MV is the one immediately behind the signalling AV in arrival order."""
-    d_av, v_av, d_mv, v_mv = games.game_distances(obs[..., F["av_s"]], obs[..., F["av_v"]],
-                                                  obs[..., F["s"]], obs[..., F["v"]])
-    t_av = d_av / v_av
-    t_mv = d_mv / v_mv
-    _, _, d_lead, v_lead = games.game_distances(obs[..., F["av_s"]], obs[..., F["av_v"]],
-                                                obs[..., F["leader_s"]], obs[..., F["leader_v"]])
-    t_lead = np.where(obs[..., F["leader_present"]] > 0.5, d_lead / v_lead, -np.inf)
-    return (obs[..., F["av_signal"]] > 0.5) & (t_av < t_mv) & (t_lead <= t_av)
+def _idm(ops, v, gap, dv, has_leader, T, p: IDMParams, v0: float):
+    """IDM acceleration; ``has_leader`` false means the free-road term only."""
+    s_star = p.s0 + ops.maximum(0.0, v * T + v * dv / (2.0 * math.sqrt(p.a_max * p.b)))
+    g = ops.maximum(gap, MIN_GAP)
+    ratio = s_star / g
+    interaction = ops.where(has_leader, ratio * ratio, 0.0)
+    return p.a_max * (1.0 - _ipow(v / v0, p.delta) - interaction)
+
+
+def idm_acceleration(v, gap, dv, T, p: IDMParams = IDMParams(), v0: float | None = None):
+    """IDM acceleration (m/s^2) for arrays; ``gap = inf`` means no leader (free road)."""
+    gap = np.asarray(gap, dtype=float)
+    has_leader = np.isfinite(gap)
+    return _idm(_ArrayOps, np.asarray(v, dtype=float), np.where(has_leader, gap, 1.0),
+                np.where(has_leader, dv, 0.0), has_leader, T, p, p.v0 if v0 is None else v0)
+
+
+def _mv_yields(ops, d_av, v_av, d_mv, v_mv, omega):
+    """The MV's best response to AV Merge in the 2x2 game (True = Yield), from the cells
+    ``V[Merge, Yield] = -J_mv(Yield)`` and ``V[Merge, Accelerate] = -J_mv(Accelerate) - J_safe``
+    of :func:`merge_marl.games.payoff_matrices`, evaluated without building the whole bimatrix.
+    Ties go to Accelerate."""
+    T, t_min = games.SAFE_HEADWAY, games.T_MIN
+    t_av_merge = ops.maximum(d_mv / v_mv - T, t_min)
+    a_av_merge = 2.0 * (d_av - v_av * t_av_merge) / (t_av_merge * t_av_merge)
+    base = d_av / v_av
+    t_y = ops.maximum(base + T, t_min)
+    t_a = ops.maximum(base - T, t_min)
+    a_y = 2.0 * (d_mv - v_mv * t_y) / (t_y * t_y)
+    a_a = 2.0 * (d_mv - v_mv * t_a) / (t_a * t_a)
+    cost_yield = omega * t_y + (1 - omega) * (a_y * a_y)
+    cost_accel = omega * t_a + (1 - omega) * (a_a * a_a) + abs(a_av_merge + a_a)
+    return cost_yield < cost_accel
+
+
+def _mv_step(ops, o, headway, omega, p: IDMParams, rule: str):
+    """One reactive-IDM evaluation; ``o`` indexes observation fields (list or column arrays)."""
+    s, v = o[F["s"]], o[F["v"]]
+    has_leader = o[F["leader_present"]] > 0.5
+    gap = o[F["leader_s"]] - s - road.VEHICLE_LENGTH
+    dv = v - o[F["leader_v"]]
+    a_real = _idm(ops, v, gap, dv, has_leader, headway, p, p.v0)
+
+    # challenged: the AV arrives first, the MV's real leader arrives before the AV
+    av_s, av_v = o[F["av_s"]], o[F["av_v"]]
+    conflict = ops.maximum(av_s, 0.0)
+    d_av, d_mv = conflict - av_s, conflict - s
+    va, vm = ops.maximum(av_v, games.V_MIN), ops.maximum(v, games.V_MIN)
+    t_av = d_av / va
+    t_lead = ops.where(has_leader, (conflict - o[F["leader_s"]])
+                       / ops.maximum(o[F["leader_v"]], games.V_MIN), -math.inf)
+    reactive = (o[F["av_signal"]] > 0.5) & (t_av < d_mv / vm) & (t_lead <= t_av)
+    if ops is _ScalarOps and not reactive:
+        return min(max(a_real, road.A_MIN), road.A_MAX), False, False
+
+    av_gap = av_s - s - road.VEHICLE_LENGTH
+    if rule == "game":
+        yielding = _mv_yields(ops, d_av, va, d_mv, vm, omega)
+    else:
+        yielding = av_gap >= p.s0 + v * headway
+    a_yield = ops.minimum(a_real, _idm(ops, v, av_gap, v - av_v, True, headway, p, p.v0))
+    a_accel = ops.minimum(_idm(ops, v, gap, dv, has_leader, headway, p, p.v0 + p.boost_speed),
+                          p.a_max)
+    accel = ops.where(reactive, ops.where(yielding, a_yield, a_accel), a_real)
+    accel = ops.minimum(ops.maximum(accel, road.A_MIN), road.A_MAX)
+    return accel, reactive, yielding & reactive
 
 
 def mv_acceleration(obs: np.ndarray, headway, omega, p: IDMParams = IDMParams(),
@@ -93,29 +161,18 @@ def mv_acceleration(obs: np.ndarray, headway, omega, p: IDMParams = IDMParams(),
     """Acceleration (m/s^2) of MVs from their observations ``obs`` ``(..., MV_OBS_DIM)``.
 
     Returns ``(accel, reactive, yielding)``: the acceleration clipped to the bounds, whether the
-    MV is challenged by the AV this step, and whether it yields (only meaningful where reactive).
+    MV is challenged by the AV this step, and whether it yields (only true where reactive).
+    ``headway`` (s) and ``omega`` broadcast against ``obs[..., 0]``. A single observation
+    (1-D) returns Python floats/bools and takes a scalar path with bit-identical results.
     """
     if rule not in DECISION_RULES:
         raise ValueError(f"unknown MV decision rule {rule!r}; valid: {list(DECISION_RULES)}")
-    s, v = obs[..., F["s"]], obs[..., F["v"]]
-    has_leader = obs[..., F["leader_present"]] > 0.5
-    gap = np.where(has_leader, obs[..., F["leader_s"]] - s - road.VEHICLE_LENGTH, np.inf)
-    dv = np.where(has_leader, v - obs[..., F["leader_v"]], 0.0)
-    a_real = idm_acceleration(v, gap, dv, headway, p)
-
-    reactive = challenged(obs)
-    av_s, av_v = obs[..., F["av_s"]], obs[..., F["av_v"]]
-    av_gap = av_s - s - road.VEHICLE_LENGTH
-    if rule == "game":
-        d_av, va, d_mv, vm = games.game_distances(av_s, av_v, s, v)
-        yielding = games.mv_yields_to_merge(d_av, va, d_mv, vm, omega)
-    else:
-        yielding = av_gap >= p.s0 + v * headway
-    a_yield = np.minimum(a_real, idm_acceleration(v, av_gap, v - av_v, headway, p))
-    a_accel = np.minimum(idm_acceleration(v, gap, dv, headway, p, v0=p.v0 + p.boost_speed),
-                         p.a_max)
-    accel = np.where(reactive, np.where(yielding, a_yield, a_accel), a_real)
-    return np.clip(accel, road.A_MIN, road.A_MAX), reactive, yielding & reactive
+    obs = np.asarray(obs, dtype=float)
+    if obs.ndim == 1:
+        return _mv_step(_ScalarOps, obs.tolist(), float(headway), float(omega), p, rule)
+    cols = [obs[..., k] for k in range(obs.shape[-1])]
+    return _mv_step(_ArrayOps, cols, np.asarray(headway, dtype=float),
+                    np.asarray(omega, dtype=float), p, rule)
 
 
 class DelayLine:
