@@ -38,7 +38,8 @@ key raises `ValueError` naming the agent, before any state changes.
 `0.1 * v * Ts` (progress, per m) `- 0.01 * jerk^2 * Ts` (jerk in m/s^3), `-10` to each vehicle
 involved in a collision, and for the AV `+5` on merging and `-10` on a merge failure.
 
-**Infos**: `view` (the named observation, `merge_marl.observation.decode`), `collision`,
+**Infos**: `view` (the named observation, a read-only mapping equal to
+`merge_marl.observation.decode(agent, obs)`, decoded on first access), `collision`,
 `merged`, `merge_failed` (episode events so far), `clipped`, and `step`. No wall-clock values.
 
 **Seeding**: `reset(seed=k)` draws the scenario's sampled quantities (headways in S1-S3; the
@@ -49,6 +50,7 @@ continues the generator of the last seeded reset.
 from __future__ import annotations
 
 import functools
+import math
 from typing import Any
 
 import numpy as np
@@ -59,8 +61,8 @@ from merge_marl import road
 from merge_marl.observation import (
     AV_OBS_DIM,
     MV_OBS_DIM,
+    ObsView,
     av_observations,
-    decode,
     mv_observations,
 )
 from merge_marl.scenario import AnyScenario, ScenarioInstance, get_scenario
@@ -78,6 +80,18 @@ AV_ACTION_LOW = np.array([road.A_MIN, -road.VY_MAX], dtype=np.float32)
 AV_ACTION_HIGH = np.array([road.A_MAX, road.VY_MAX], dtype=np.float32)
 MV_ACTION_LOW = np.array([road.A_MIN], dtype=np.float32)
 MV_ACTION_HIGH = np.array([road.A_MAX], dtype=np.float32)
+
+
+_AV_BOUNDS = tuple(zip(AV_ACTION_LOW.tolist(), AV_ACTION_HIGH.tolist(), strict=True))
+_MV_BOUNDS = tuple(zip(MV_ACTION_LOW.tolist(), MV_ACTION_HIGH.tolist(), strict=True))
+
+
+def _as_floats(agent: str, action: Any) -> list[float]:
+    """The action as a flat list of Python floats, or a ValueError naming the agent."""
+    try:
+        return np.asarray(action, dtype=np.float64).reshape(-1).tolist()
+    except (TypeError, ValueError):
+        raise ValueError(f"action for agent {agent!r} is not numeric: {action!r}") from None
 
 
 def mv_agent(i: int) -> str:
@@ -198,46 +212,40 @@ class MergeParallelEnv(ParallelEnv):
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"missing action for agent(s) {missing}")
-        accel = np.zeros((1, 1 + self.n_mv_max))
-        lateral = np.zeros(1)
-        clipped: dict[str, int] = {}
-        for agent in self.agents:
-            space = self.action_space(agent)
-            try:
-                act = np.asarray(actions[agent], dtype=np.float64).reshape(-1)
-            except (TypeError, ValueError):
-                raise ValueError(f"action for agent {agent!r} is not numeric: "
-                                 f"{actions[agent]!r}") from None
-            if act.shape != space.shape:
-                raise ValueError(f"action for agent {agent!r} must have shape {space.shape}, "
-                                 f"got {act.shape}")
-            if not np.all(np.isfinite(act)):
-                raise ValueError(f"action for agent {agent!r} is not finite: {act.tolist()}")
-            low, high = space.low, space.high
-            clipped[agent] = int(np.any((act < low) | (act > high)))
-            act = np.clip(act, low, high)
-            i = self._index[agent]
-            accel[0, i] = act[0]
-            if agent == "av_0":
-                lateral[0] = act[1]
-        for agent, c in clipped.items():
-            self._clipped[agent] += c
-        return accel, lateral
+        accel = [0.0] * (1 + self.n_mv_max)
+        lateral = 0.0
+        clipped: list[str] = []
+        for i, agent in enumerate(self.agents):
+            values = _as_floats(agent, actions[agent])
+            bounds = _AV_BOUNDS if i == 0 else _MV_BOUNDS
+            if len(values) != len(bounds):
+                raise ValueError(f"action for agent {agent!r} must have {len(bounds)} "
+                                 f"value(s), got {len(values)}")
+            for j, (x, (lo, hi)) in enumerate(zip(values, bounds, strict=True)):
+                if not math.isfinite(x):
+                    raise ValueError(f"action for agent {agent!r} is not finite: {values}")
+                if x < lo or x > hi:
+                    values[j] = min(max(x, lo), hi)
+                    clipped.append(agent)
+            accel[i] = values[0]
+            if i == 0:
+                lateral = values[1]
+        for agent in set(clipped):
+            self._clipped[agent] += 1
+        return np.array([accel]), np.array([lateral])
 
     def _observations(self) -> dict[str, np.ndarray]:
         w = self.world
-        av = av_observations(w)[0].astype(np.float32)
+        obs = {"av_0": av_observations(w)[0].astype(np.float32)}
         mv = mv_observations(w)[0].astype(np.float32)
-        obs = {"av_0": av}
-        for i, agent in enumerate(self.agents[1:]):
-            obs[agent] = mv[i]
+        obs.update(zip(self.agents[1:], mv, strict=False))
         return obs
 
     def _infos(self, obs: dict[str, np.ndarray]) -> dict[str, dict]:
         w = self.world
         events = {"collision": bool(w.collided[0]), "merged": bool(w.merged[0]),
                   "merge_failed": bool(w.merge_failed[0]), "step": int(w.step_count[0])}
-        return {a: {"view": decode(a, obs[a]), "clipped": self._clipped[a], **events}
+        return {a: {"view": ObsView(a, obs[a]), "clipped": self._clipped[a], **events}
                 for a in obs}
 
     def state(self) -> np.ndarray:

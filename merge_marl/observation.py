@@ -24,6 +24,7 @@ driving style: planners work only from what their agent observes.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -44,19 +45,17 @@ MV_FIELDS = (
 MV_OBS_DIM = len(MV_FIELDS)
 MV_INDEX = {name: i for i, name in enumerate(MV_FIELDS)}
 AV_INDEX = {name: i for i, name in enumerate(AV_EGO_FIELDS)}
+_MV_FLAGS = ("leader_present", "follower_present", "av_signal", "av_in_main")
 
 
-def _neighbour_block(world: World, idx: np.ndarray) -> np.ndarray:
-    """``(B, N, 4)``: [present, s, v, a] of the vehicles ``idx`` (-1 = none, all zero)."""
+def _fill_neighbour(out: np.ndarray, world: World, idx: np.ndarray) -> None:
+    """Write [present, s, v, a] of the vehicles ``idx`` (-1 = none: all zero) into ``out``."""
     present = idx >= 0
     safe = np.maximum(idx, 0)
-    block = np.stack([
-        present.astype(float),
-        np.take_along_axis(world.s, safe, axis=1),
-        np.take_along_axis(world.v, safe, axis=1),
-        np.take_along_axis(world.a, safe, axis=1),
-    ], axis=-1)
-    return block * present[..., None]
+    out[..., 0] = present
+    out[..., 1] = world.take(world.s, safe) * present
+    out[..., 2] = world.take(world.v, safe) * present
+    out[..., 3] = world.take(world.a, safe) * present
 
 
 def mv_observations(world: World) -> np.ndarray:
@@ -66,8 +65,8 @@ def mv_observations(world: World) -> np.ndarray:
     out[..., 0] = world.s[:, 1:]
     out[..., 1] = world.v[:, 1:]
     out[..., 2] = world.a[:, 1:]
-    out[..., 3:7] = _neighbour_block(world, world.leader[:, 1:])
-    out[..., 7:11] = _neighbour_block(world, world.follower[:, 1:])
+    _fill_neighbour(out[..., 3:7], world, world.leader[:, 1:])
+    _fill_neighbour(out[..., 7:11], world, world.follower[:, 1:])
     out[..., 11] = world.s[:, :1]
     out[..., 12] = world.v[:, :1]
     out[..., 13] = world.a[:, :1]
@@ -91,16 +90,15 @@ def av_observations(world: World) -> np.ndarray:
     dist = np.where(world.active[:, 1:], dist, np.inf)
     k = min(AV_SLOTS, N - 1)
     order = np.argsort(dist, axis=1, kind="stable")[:, :k]
-    present = np.take_along_axis(np.isfinite(dist), order, axis=1)
+    present = world.take(world.active, order + 1)
     veh = order + 1
-    slots = np.stack([
-        present.astype(float),
-        order.astype(float),
-        np.take_along_axis(world.s, veh, axis=1),
-        np.take_along_axis(world.v, veh, axis=1),
-        np.take_along_axis(world.a, veh, axis=1),
-    ], axis=-1) * present[..., None]
     start = len(AV_EGO_FIELDS)
+    slots = out[:, start:start + k * len(AV_SLOT_FIELDS)].reshape(B, k, len(AV_SLOT_FIELDS))
+    slots[..., 0] = present
+    slots[..., 1] = order * present
+    slots[..., 2] = world.take(world.s, veh) * present
+    slots[..., 3] = world.take(world.v, veh) * present
+    slots[..., 4] = world.take(world.a, veh) * present
     out[:, start:start + k * len(AV_SLOT_FIELDS)] = slots.reshape(B, -1)
     return out
 
@@ -108,6 +106,33 @@ def av_observations(world: World) -> np.ndarray:
 def is_av(agent: str) -> bool:
     """True for the AV's agent id (``av_0``)."""
     return agent.startswith("av_")
+
+
+class ObsView(Mapping):
+    """The named view of an observation, decoded on first access (infos carry one per agent
+    per step; most steps nobody reads it). Compares equal to the dict :func:`decode` returns."""
+
+    __slots__ = ("_agent", "_obs", "_view")
+
+    def __init__(self, agent: str, obs: np.ndarray) -> None:
+        self._agent, self._obs, self._view = agent, obs, None
+
+    def _decoded(self) -> dict[str, Any]:
+        if self._view is None:
+            self._view = decode(self._agent, self._obs)
+        return self._view
+
+    def __getitem__(self, key: str) -> Any:
+        return self._decoded()[key]
+
+    def __iter__(self):
+        return iter(self._decoded())
+
+    def __len__(self) -> int:
+        return len(self._decoded())
+
+    def __repr__(self) -> str:
+        return f"ObsView({self._agent!r}, {self._decoded()!r})"
 
 
 def decode(agent: str, obs: np.ndarray) -> dict[str, Any]:
@@ -120,20 +145,21 @@ def decode(agent: str, obs: np.ndarray) -> dict[str, Any]:
     if is_av(agent):
         if obs.shape != (AV_OBS_DIM,):
             raise ValueError(f"AV observation must have shape ({AV_OBS_DIM},), got {obs.shape}")
-        view: dict[str, Any] = {name: float(obs[i]) for i, name in enumerate(AV_EGO_FIELDS)}
-        view["merged"] = bool(obs[5] > 0.5)
-        slots = obs[len(AV_EGO_FIELDS):].reshape(AV_SLOTS, len(AV_SLOT_FIELDS))
+        values = obs.tolist()
+        view: dict[str, Any] = dict(zip(AV_EGO_FIELDS, values, strict=False))
+        view["merged"] = values[5] > 0.5
+        width = len(AV_SLOT_FIELDS)
+        rows = (values[j:j + width] for j in range(len(AV_EGO_FIELDS), AV_OBS_DIM, width))
         view["mvs"] = [
-            {"id": int(row[1]), "agent": f"mv_{int(row[1])}", "s": float(row[2]),
-             "v": float(row[3]), "a": float(row[4])}
-            for row in slots if row[0] > 0.5
+            {"id": int(r[1]), "agent": f"mv_{int(r[1])}", "s": r[2], "v": r[3], "a": r[4]}
+            for r in rows if r[0] > 0.5
         ]
         return view
     if agent.startswith("mv_"):
         if obs.shape != (MV_OBS_DIM,):
             raise ValueError(f"MV observation must have shape ({MV_OBS_DIM},), got {obs.shape}")
-        view = {name: float(obs[i]) for i, name in enumerate(MV_FIELDS)}
-        for flag in ("leader_present", "follower_present", "av_signal", "av_in_main"):
-            view[flag] = bool(obs[MV_INDEX[flag]] > 0.5)
+        view = dict(zip(MV_FIELDS, obs.tolist(), strict=True))
+        for flag in _MV_FLAGS:
+            view[flag] = view[flag] > 0.5
         return view
     raise ValueError(f"unknown agent {agent!r}: expected 'av_0' or 'mv_<i>'")

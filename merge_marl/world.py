@@ -134,19 +134,29 @@ class World:
         main = self.in_main_lane()
         key = np.where(main, self.s, -np.inf)
         order = np.argsort(key, axis=1, kind="stable")
-        sorted_main = np.take_along_axis(main, order, axis=1)
+        rows = self._rows()
+        sorted_main = main[rows, order]
         B, N = self.s.shape
         ahead = np.full((B, N), -1, dtype=np.int64)
         behind = np.full((B, N), -1, dtype=np.int64)
         # in sorted order, the leader of position k is position k+1 (when both are main-lane)
         pair_ok = sorted_main[:, 1:] & sorted_main[:, :-1]
-        ahead_sorted = np.where(pair_ok, order[:, 1:], -1)
-        behind_sorted = np.where(pair_ok, order[:, :-1], -1)
-        rows = np.arange(B)[:, None]
-        ahead[rows, order[:, :-1]] = ahead_sorted
-        behind[rows, order[:, 1:]] = behind_sorted
+        ahead[rows, order[:, :-1]] = np.where(pair_ok, order[:, 1:], -1)
+        behind[rows, order[:, 1:]] = np.where(pair_ok, order[:, :-1], -1)
         self.leader = ahead
         self.follower = behind
+
+    def _rows(self) -> np.ndarray:
+        """``(B, 1)`` row indices for fancy indexing (cached; B never changes)."""
+        rows = self.__dict__.get("_rows_cache")
+        if rows is None or rows.shape[0] != self.s.shape[0]:
+            rows = np.arange(self.s.shape[0])[:, None]
+            self.__dict__["_rows_cache"] = rows
+        return rows
+
+    def take(self, values: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        """``values[b, idx[b, k]]`` for ``(B, N)`` values and ``(B, K)`` indices (>= 0)."""
+        return values[self._rows(), idx]
 
     def done(self) -> np.ndarray:
         """``(B,)`` bool: the episode terminated (collision or merge failure)."""
@@ -161,8 +171,7 @@ class World:
         the physical bounds here; callers that must report clipping do so before calling.
         """
         ts = road.TS
-        a = np.clip(accel, road.A_MIN, road.A_MAX)
-        a = np.where(self.active, a, 0.0)
+        a = np.clip(accel, road.A_MIN, road.A_MAX) * self.active
         # a stopped vehicle cannot roll backwards: the applied acceleration is what changes v
         v_new = np.maximum(self.v + a * ts, 0.0)
         self.a = (v_new - self.v) / ts
@@ -170,8 +179,8 @@ class World:
         self.v = v_new
 
         in_conv = self.s[:, 0] >= 0.0
-        vy = np.where(in_conv, np.clip(lateral_speed, -road.VY_MAX, road.VY_MAX), 0.0)
-        y_floor = np.where(self.merged, road.MAIN_LANE_Y, 0.0)
+        vy = np.clip(lateral_speed, -road.VY_MAX, road.VY_MAX) * in_conv
+        y_floor = self.merged * road.MAIN_LANE_Y
         self.y = np.clip(self.y + vy * ts, y_floor, road.LANE_WIDTH)
         self.vy = vy
         self.step_count = self.step_count + 1
@@ -187,6 +196,8 @@ class World:
     def _overlapping(self) -> np.ndarray:
         """``(B, N)`` bool: the vehicle overlaps its main-lane leader or follower now."""
         hits_leader = (self.leader >= 0) & (self.gaps_to_leader() < 0.0)
+        if not hits_leader.any():
+            return hits_leader
         hits_follower = np.zeros_like(hits_leader)
         rows, cols = np.nonzero(hits_leader)
         hits_follower[rows, self.leader[rows, cols]] = True
@@ -194,5 +205,5 @@ class World:
 
     def gaps_to_leader(self) -> np.ndarray:
         """``(B, N)`` bumper-to-bumper gap (m) to the main-lane leader; ``inf`` without one."""
-        lead_s = np.take_along_axis(self.s, np.maximum(self.leader, 0), axis=1)
+        lead_s = self.take(self.s, np.maximum(self.leader, 0))
         return np.where(self.leader >= 0, lead_s - self.s - road.VEHICLE_LENGTH, np.inf)
