@@ -1,0 +1,368 @@
+"""Leaderboard outputs of a sweep: ``episodes.parquet``, ``leaderboard.md``, ``leaderboard.json``
+and ``figures/`` (every file written atomically).
+
+Aggregation, per ``(policy, scenario)`` over the episodes that completed (error rows are
+counted, never averaged): numeric metrics by :func:`merge_marl.aggregate.summarize` (mean, std,
+95% bootstrap CI); a boolean metric ``x`` becomes the fraction ``x_rate`` (``collision`` ->
+``collision_rate``, a fraction in [0, 1]; the Markdown shows it in %). NaN values (a metric
+undefined in an episode, e.g. no closing pair for TTC) are left out and ``n`` says how many
+remained. Paired differences ``policy - reference`` use the episodes both completed on the same
+``(scenario, seed)``, by :func:`merge_marl.aggregate.paired_difference`.
+
+The Markdown table is the paper's Table III turned so that each policy is a row (it stays readable
+for any number of policies): the five Table III metrics as columns, ``mean [95% CI]`` per cell,
+the best mean per column in bold, then a table of paired differences versus the first policy.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from merge_marl.runner import ID_COLUMNS, TIMING_COLUMNS, write_atomic
+
+BENCHMARK_ID = "merge-marl-leaderboard/v1"
+
+
+@dataclass(frozen=True)
+class Column:
+    """A leaderboard column: aggregated metric ``name``, header ``label``, ``better`` ("lower" or
+    "higher"), ``scale`` applied for display (100 shows a fraction in %)."""
+
+    name: str
+    label: str
+    better: str
+    scale: float = 1.0
+
+
+#: The paper's Table III metrics, in its order.
+TABLE_III: tuple[Column, ...] = (
+    Column("mean_jerk_mv", "Mean jerk (m/s^3)", "lower"),
+    Column("max_jerk_mv", "Max jerk (m/s^3)", "lower"),
+    Column("terminal_speed_tail", "Terminal speed (m/s)", "higher"),
+    Column("collision_rate", "Collision rate (%)", "lower", 100.0),
+    Column("mean_ttc", "Mean TTC (s)", "higher"),
+)
+
+
+def _is_num(v: Any) -> bool:
+    return isinstance(v, int | float) and not (isinstance(v, float) and math.isnan(v))
+
+
+def aggregated_name(metric: str) -> str:
+    """Name of a metric's aggregate: booleans become rates (``collision`` -> ``collision_rate``)."""
+    return f"{metric}_rate"
+
+
+def episode_values(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[tuple[str, int], float]]:
+    """Per aggregated metric, ``{(scenario, seed): value}`` over completed rows of one policy.
+
+    Booleans -> 0/1 under ``<name>_rate``; other numbers as floats; strings, lists, NaN skipped.
+    """
+    out: dict[str, dict[tuple[str, int], float]] = {}
+    for row in rows:
+        if row.get("error"):
+            continue
+        for k, v in row.items():
+            if k in ID_COLUMNS or k in ("error", "wall_s"):
+                continue
+            if isinstance(v, bool):
+                out.setdefault(aggregated_name(k), {})[(row["scenario"], row["seed"])] = float(v)
+            elif _is_num(v) and math.isfinite(v):
+                out.setdefault(k, {})[(row["scenario"], row["seed"])] = float(v)
+    return out
+
+
+def _stats(values: Sequence[float]) -> dict[str, Any]:
+    from merge_marl.aggregate import summarize
+
+    if not values:
+        return {"mean": None, "std": None, "ci95": [None, None], "n": 0}
+    s = summarize(list(values), seed=0)
+    return {"mean": float(s["mean"]), "std": float(s["std"]),
+            "ci95": [float(s["ci95"][0]), float(s["ci95"][1])], "n": int(s["n"])}
+
+
+def summarize_rows(rows: Sequence[Mapping[str, Any]], policies: Sequence[str],
+                   scenarios: Sequence[str]) -> list[dict[str, Any]]:
+    """One entry per ``(policy, scenario)``: ``episodes`` (completed), ``errors`` and
+    ``metrics: {name: {mean, std, ci95, n}}`` (DESIGN.md 7b ``rows``)."""
+    out = []
+    for sc in scenarios:
+        for p in policies:
+            mine = [r for r in rows if r["policy"] == p and r["scenario"] == sc]
+            errors = [r for r in mine if r.get("error")]
+            vals = episode_values(mine)
+            out.append({"policy": p, "scenario": sc, "episodes": len(mine) - len(errors),
+                        "errors": len(errors),
+                        "first_error": errors[0]["error"] if errors else None,
+                        "metrics": {m: _stats(list(v.values())) for m, v in vals.items()}})
+    return out
+
+
+def paired_rows(rows: Sequence[Mapping[str, Any]], policies: Sequence[str],
+                scenarios: Sequence[str]) -> list[dict[str, Any]]:
+    """``policy - policies[0]`` on the shared ``(scenario, seed)`` episodes, per metric."""
+    from merge_marl.aggregate import paired_difference
+
+    if len(policies) < 2:
+        return []
+    ref = policies[0]
+    out = []
+    for sc in scenarios:
+        ref_vals = episode_values([r for r in rows if r["policy"] == ref and r["scenario"] == sc])
+        for p in policies[1:]:
+            vals = episode_values([r for r in rows if r["policy"] == p and r["scenario"] == sc])
+            metrics = {}
+            for m, v in vals.items():
+                keys = sorted(set(v) & set(ref_vals.get(m, {})))
+                if not keys:
+                    continue
+                d = paired_difference([v[k] for k in keys], [ref_vals[m][k] for k in keys],
+                                      seed=0)
+                metrics[m] = {"mean": float(d["mean"]),
+                              "ci95": [float(d["ci95"][0]), float(d["ci95"][1])],
+                              "n": int(d["n"])}
+            out.append({"policy": p, "reference": ref, "scenario": sc, "metrics": metrics})
+    return out
+
+
+# ---------------------------------------------------------------------------- provenance
+def git_commit() -> str | None:
+    """The commit of the checkout this package runs from, or ``None`` (not a git checkout)."""
+    here = Path(__file__).resolve().parent
+    try:
+        res = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True,
+                             text=True, timeout=5, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    out = res.stdout.strip()
+    return out if res.returncode == 0 and len(out) == 40 else None
+
+
+def machine_info() -> dict[str, Any]:
+    """CPU model, core count, Python version and platform of this machine."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "implementation": sys.implementation.name, "platform": platform.platform()}
+
+
+def build_json(rows: Sequence[Mapping[str, Any]], policies: Sequence[str],
+               scenarios: Sequence[str], config: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``leaderboard.json`` document (DESIGN.md 7b; layout in docs/leaderboard.md)."""
+    import merge_marl
+
+    return {
+        "benchmark": BENCHMARK_ID,
+        "version": merge_marl.__version__,
+        "git_commit": git_commit(),
+        "created": _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat(),
+        "machine": machine_info(),
+        "config": dict(config),
+        "rows": summarize_rows(rows, policies, scenarios),
+        "paired_differences": paired_rows(rows, policies, scenarios),
+    }
+
+
+# ---------------------------------------------------------------------------- markdown
+def _fmt(x: float | None, scale: float = 1.0, signed: bool = False) -> str:
+    if x is None:
+        return "n/a"
+    return f"{x * scale:+.2f}" if signed else f"{x * scale:.2f}"
+
+
+def _cell(stat: Mapping[str, Any] | None, col: Column, bold: bool, signed: bool = False) -> str:
+    if not stat or stat.get("mean") is None:
+        return "n/a"
+    lo, hi = stat["ci95"]
+    mean = _fmt(stat["mean"], col.scale, signed)
+    return (f"**{mean}**" if bold else mean) + f" [{_fmt(lo, col.scale, signed)}, " \
+        f"{_fmt(hi, col.scale, signed)}]"
+
+
+def _best(entries: Sequence[Mapping[str, Any]], col: Column) -> float | None:
+    means = [e["metrics"][col.name]["mean"] for e in entries
+             if col.name in e["metrics"] and e["metrics"][col.name]["mean"] is not None]
+    if not means:
+        return None
+    return min(means) if col.better == "lower" else max(means)
+
+
+def render_markdown(doc: Mapping[str, Any], columns: Sequence[Column] = TABLE_III) -> str:
+    """The leaderboard as Markdown: per scenario one row per policy, then paired differences."""
+    cfg = doc["config"]
+    seeds = cfg.get("seeds", [])
+    commit = (doc.get("git_commit") or "unknown")[:10]
+    lines = ["# merge-marl leaderboard", "",
+             f"`{doc['benchmark']}` · merge-marl {doc['version']} · commit {commit} · "
+             f"{len(seeds)} paired seeds per policy · {doc['machine']['cpu']} "
+             f"({doc['machine']['cores']} cores) · {doc['created']}", "",
+             "Cells: mean [95% bootstrap CI] over the completed episodes; best mean per column "
+             "in **bold** (jerks are the MVs', terminal speed is the rearmost MV's).", ""]
+    arrows = {"lower": "↓", "higher": "↑"}
+    header = "| Policy | " + " | ".join(f"{c.label} {arrows[c.better]}" for c in columns) + \
+        " | Episodes | Errors |"
+    rule = "|---|" + "---|" * (len(columns) + 2)
+    for sc in cfg["scenarios"]:
+        entries = [e for e in doc["rows"] if e["scenario"] == sc]
+        lines += [f"## {sc}", "", header, rule]
+        best = {c.name: _best(entries, c) for c in columns}
+        for e in entries:
+            cells = []
+            for c in columns:
+                st = e["metrics"].get(c.name)
+                bold = (st is not None and st["mean"] is not None and best[c.name] is not None
+                        and st["mean"] == best[c.name])
+                cells.append(_cell(st, c, bold))
+            lines.append(f"| {e['policy']} | " + " | ".join(cells) +
+                         f" | {e['episodes']} | {e['errors']} |")
+        failed = [e for e in entries if e["errors"]]
+        if failed:
+            lines.append("")
+            for e in failed:
+                msg = str(e["first_error"]).replace("|", "\\|").replace("\n", " ")[:300]
+                lines.append(f"- **{e['policy']}**: {e['errors']} episode(s) failed; "
+                             f"first error: `{msg}`")
+        paired = [d for d in doc["paired_differences"] if d["scenario"] == sc]
+        if paired:
+            ref = paired[0]["reference"]
+            lines += ["", f"Paired differences versus **{ref}** (policy − {ref} on the same "
+                      "seeds; mean [95% CI]):", "",
+                      "| Policy | " + " | ".join(c.label for c in columns) + " | Pairs |",
+                      "|---|" + "---|" * (len(columns) + 1)]
+            for d in paired:
+                cells = [_cell(d["metrics"].get(c.name), c, False, signed=True) for c in columns]
+                n = max((m["n"] for m in d["metrics"].values()), default=0)
+                lines.append(f"| {d['policy']} | " + " | ".join(cells) + f" | {n} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------- figures
+def bar_charts(doc: Mapping[str, Any], out_dir: Path,
+               columns: Sequence[Column] = TABLE_III) -> list[Path]:
+    """One PNG per column: mean per policy (bars grouped by scenario) with 95% CI error bars."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    policies = list(dict.fromkeys(e["policy"] for e in doc["rows"]))
+    scenarios = list(dict.fromkeys(e["scenario"] for e in doc["rows"]))
+    width = 0.8 / max(1, len(scenarios))
+    paths = []
+    for c in columns:
+        fig = Figure(figsize=(1.2 + 1.1 * len(policies), 3.2), dpi=100)
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+        for j, sc in enumerate(scenarios):
+            xs, means, err = [], [], [[], []]
+            for i, p in enumerate(policies):
+                e = next(e for e in doc["rows"] if e["policy"] == p and e["scenario"] == sc)
+                st = e["metrics"].get(c.name)
+                if not st or st["mean"] is None:
+                    continue
+                m = st["mean"] * c.scale
+                xs.append(i + (j - (len(scenarios) - 1) / 2) * width)
+                means.append(m)
+                err[0].append(max(0.0, m - st["ci95"][0] * c.scale))
+                err[1].append(max(0.0, st["ci95"][1] * c.scale - m))
+            ax.bar(xs, means, width=width * 0.9, yerr=err, capsize=3, label=sc)
+        ax.set_xticks(range(len(policies)), policies)
+        ax.set_ylabel(c.label)
+        ax.set_title(f"{c.label} ({'lower' if c.better == 'lower' else 'higher'} is better; "
+                     "95% CI)", fontsize=9)
+        if len(scenarios) > 1:
+            ax.legend(fontsize=8)
+        fig.tight_layout()
+        path = out_dir / f"{c.name}.png"
+        _save_fig_atomic(fig, path)
+        paths.append(path)
+    return paths
+
+
+def _save_fig_atomic(fig: Any, path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp)
+    os.replace(tmp, path)
+
+
+def episode_figures(policies: Sequence[str], scenarios: Sequence[str], seed: int,
+                    out_dir: Path, overrides: Mapping[str, Any] | None = None,
+                    mv_policy: str = "idm") -> tuple[list[Path], list[str]]:
+    """Re-run ``seed`` (deterministic) for each policy x scenario and draw its episode figure
+    (:func:`merge_marl.plotting.episode_figure`). Returns the paths and the failures' messages."""
+    from merge_marl.episode import run_episode
+    from merge_marl.plotting import episode_figure
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths, failures = [], []
+    for p in policies:
+        for sc in scenarios:
+            name = f"episode_{p}_{Path(sc).stem}_seed{seed}.png"
+            try:
+                ep = run_episode(sc, p, seed, mv_policy=mv_policy, **dict(overrides or {}))
+                tmp = out_dir / f".{name}.tmp.png"
+                episode_figure(ep.trajectory, tmp)
+                os.replace(tmp, out_dir / name)
+                paths.append(out_dir / name)
+            except Exception as exc:  # reported by the caller, never silent
+                failures.append(f"{p} on {sc} seed {seed}: {type(exc).__name__}: {exc}")
+    return paths, failures
+
+
+# ---------------------------------------------------------------------------- all outputs
+def write_episodes(df: Any, path: Path) -> Path:
+    """``df`` to Parquet, atomically."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    df.to_parquet(tmp, index=False)
+    os.replace(tmp, path)
+    return path
+
+
+def write_outputs(rows: Sequence[Mapping[str, Any]], out_dir: str | Path,
+                  policies: Sequence[str], scenarios: Sequence[str],
+                  config: Mapping[str, Any], figures: bool = True) -> dict[str, Any]:
+    """Write every output of a leaderboard sweep into ``out_dir``; returns the JSON document
+    and ``"paths"``/``"figure_failures"`` for the caller to report."""
+    from merge_marl.runner import rows_to_frame
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    write_episodes(rows_to_frame(rows), out / "episodes.parquet")
+    doc = build_json(rows, policies, scenarios, config)
+    write_atomic(out / "leaderboard.json", (json.dumps(doc, indent=2) + "\n").encode())
+    md = render_markdown(doc)
+    write_atomic(out / "leaderboard.md", md.encode())
+    paths = [out / "episodes.parquet", out / "leaderboard.json", out / "leaderboard.md"]
+    failures: list[str] = []
+    if figures:
+        paths += bar_charts(doc, out / "figures")
+        seed0 = min(config["seeds"])
+        figs, failures = episode_figures(policies, scenarios, seed0, out / "figures",
+                                         config.get("overrides"), config.get("mv_policy", "idm"))
+        paths += figs
+    return {"doc": doc, "markdown": md, "paths": paths, "figure_failures": failures}
+
+
+__all__ = ["BENCHMARK_ID", "TABLE_III", "TIMING_COLUMNS", "Column", "build_json", "render_markdown",
+           "summarize_rows", "write_outputs"]
