@@ -107,3 +107,189 @@ def mv_yield_threshold(d_av, v_av, d_mv, v_mv, T: float = SAFE_HEADWAY, t_min: f
     c1 = (V1[..., AV_MERGE, MV_YIELD] - V1[..., AV_MERGE, MV_ACCELERATE]) - c0
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(c1 != 0, -c0 / c1, np.nan)
+
+
+# --------------------------------------------------------------------------- replicator dynamics
+#: The four pure corners ``(p, q)`` in the order used by :func:`corner_eigenvalues`.
+CORNERS: tuple[tuple[int, int], ...] = ((0, 0), (0, 1), (1, 0), (1, 1))
+
+
+def _check_bimatrix(U, V) -> tuple[np.ndarray, np.ndarray]:
+    U = np.asarray(U, dtype=float)
+    V = np.asarray(V, dtype=float)
+    if U.shape[-2:] != (2, 2) or V.shape[-2:] != (2, 2):
+        raise ValueError(f"U and V must be (..., 2, 2) payoff matrices, got shapes "
+                         f"{U.shape} and {V.shape}")
+    if not (np.all(np.isfinite(U)) and np.all(np.isfinite(V))):
+        raise ValueError("payoff matrices U and V must be finite")
+    return U, V
+
+
+def payoff_advantages(U, V, p, q):
+    """``(E_AV1 - E_AV2, E_MV1 - E_MV2)``: the expected-payoff advantage of Yield over the other
+    strategy for each player, against the opponent's mixed strategy (paper Eq. E_AV1..E_MV2).
+
+    ``E_AV1 = q U11 + (1-q) U12`` (AV Yield), ``E_AV2 = q U21 + (1-q) U22`` (AV Merge),
+    ``E_MV1 = p V11 + (1-p) V21`` (MV Yield), ``E_MV2 = p V12 + (1-p) V22`` (MV Accelerate),
+    in the paper's 1-based indices (here ``U[0, 0]`` = ``U11``).
+    """
+    U = np.asarray(U, dtype=float)
+    V = np.asarray(V, dtype=float)
+    p = np.asarray(p, dtype=float)
+    q = np.asarray(q, dtype=float)
+    du = q * (U[..., 0, 0] - U[..., 1, 0]) + (1 - q) * (U[..., 0, 1] - U[..., 1, 1])
+    dv = p * (V[..., 0, 0] - V[..., 0, 1]) + (1 - p) * (V[..., 1, 0] - V[..., 1, 1])
+    return du, dv
+
+
+def replicator_rhs(p, q, U, V):
+    """Replicator dynamics ``(dp/dt, dq/dt) = (p(1-p)(E_AV1-E_AV2), q(1-q)(E_MV1-E_MV2))``.
+
+    ``p`` = P(AV Yield), ``q`` = P(MV Yield); payoffs in the units of ``U``/``V`` per unit time.
+    """
+    du, dv = payoff_advantages(U, V, p, q)
+    p = np.asarray(p, dtype=float)
+    q = np.asarray(q, dtype=float)
+    return p * (1 - p) * du, q * (1 - q) * dv
+
+
+def corner_eigenvalues(U, V) -> np.ndarray:
+    """Jacobian eigenvalues ``(lambda_1, lambda_2)`` of the replicator dynamics at the corners.
+
+    At a pure corner ``p(1-p) = q(1-q) = 0``, so the Jacobian is diagonal with
+    ``lambda_1 = (1 - 2p)(E_AV1 - E_AV2)`` and ``lambda_2 = (1 - 2q)(E_MV1 - E_MV2)``.
+    Returns ``(..., 4, 2)``, corners in the order of :data:`CORNERS`.
+    """
+    U, V = _check_bimatrix(U, V)
+    U, V = np.broadcast_arrays(U, V)
+    out = []
+    for p, q in CORNERS:
+        du, dv = payoff_advantages(U, V, p, q)
+        out.append(np.stack([(1 - 2 * p) * du, (1 - 2 * q) * dv], axis=-1))
+    return np.stack(out, axis=-2)
+
+
+def ess_mask(U, V) -> np.ndarray:
+    """``(..., 4)`` bool: the corner (order :data:`CORNERS`) is an ESS (both eigenvalues < 0)."""
+    return np.all(corner_eigenvalues(U, V) < 0, axis=-1)
+
+
+def ess(U, V) -> list[tuple[int, int]]:
+    """The ESS corners ``(p*, q*)`` of one 2x2 bimatrix game (DESIGN.md section 7b).
+
+    ``U[i][j]``, ``V[i][j]``: AV's and MV's payoffs, ``i`` in {0: AV Yield, 1: AV Merge},
+    ``j`` in {0: MV Yield, 1: MV Accelerate}; ``p`` = P(AV Yield), ``q`` = P(MV Yield).
+    A corner is an ESS when both Jacobian eigenvalues are strictly negative, which for a
+    bimatrix game is the same as being a strict Nash equilibrium. Empty list: no ESS.
+    """
+    U, V = _check_bimatrix(U, V)
+    if U.shape != (2, 2) or V.shape != (2, 2):
+        raise ValueError(f"ess() takes one game (2x2 matrices), got shapes {U.shape}, {V.shape}; "
+                         "use ess_mask() for batches")
+    mask = ess_mask(U, V)
+    return [c for c, ok in zip(CORNERS, mask, strict=True) if ok]
+
+
+def interior_rest_point(U, V) -> tuple[float, float] | None:
+    """The interior rest point ``(p0, q0)`` of the replicator dynamics, or None.
+
+    ``q0`` makes the AV indifferent (``E_AV1 = E_AV2``), ``p0`` the MV. None when either
+    indifference has no solution in the open unit square (or the payoffs are degenerate).
+    """
+    U, V = _check_bimatrix(U, V)
+    a0 = U[0, 1] - U[1, 1]               # AV advantage of Yield when q = 0
+    a1 = (U[0, 0] - U[1, 0]) - a0        # its slope in q
+    b0 = V[1, 0] - V[1, 1]               # MV advantage of Yield when p = 0
+    b1 = (V[0, 0] - V[0, 1]) - b0        # its slope in p
+    if a1 == 0 or b1 == 0:
+        return None
+    q0, p0 = -a0 / a1, -b0 / b1
+    if 0 < p0 < 1 and 0 < q0 < 1:
+        return float(p0), float(q0)
+    return None
+
+
+def time_averaged_orbit(U, V, p0: float = 0.5, q0: float = 0.5,
+                        t_end: float = 500.0) -> tuple[float, float]:
+    """Numerical time average ``(1/t_end) * integral of (p, q) dt`` of the replicator orbit.
+
+    Integrated with ``scipy.integrate.solve_ivp`` in log-odds coordinates
+    ``x = log(p/(1-p))``, ``y = log(q/(1-q))``, where ``dx/dt = E_AV1 - E_AV2`` and
+    ``dy/dt = E_MV1 - E_MV2`` (no underflow near the corners), with the running integrals of
+    ``p`` and ``q`` as two extra states. For a game without ESS that has an interior rest point
+    the orbits are closed and the time average tends to :func:`interior_rest_point` (error
+    ``O(period / t_end)``); this is the numerical counterpart of that closed form, which the
+    policy uses.
+    """
+    from scipy.integrate import solve_ivp  # scipy only when integrating
+    from scipy.special import expit
+
+    U, V = _check_bimatrix(U, V)
+    if not (0 < p0 < 1 and 0 < q0 < 1):
+        raise ValueError(f"start (p0, q0) must be interior, got ({p0}, {q0})")
+    if not (np.isfinite(t_end) and t_end > 0):
+        raise ValueError(f"t_end must be a positive number of time units, got {t_end!r}")
+
+    def rhs(_t: float, z: np.ndarray) -> np.ndarray:
+        p, q = expit(z[0]), expit(z[1])
+        du, dv = payoff_advantages(U, V, p, q)
+        return np.array([du, dv, p, q])
+
+    z0 = [np.log(p0 / (1 - p0)), np.log(q0 / (1 - q0)), 0.0, 0.0]
+    sol = solve_ivp(rhs, (0.0, t_end), z0, rtol=1e-7, atol=1e-9)
+    return float(sol.y[2, -1] / t_end), float(sol.y[3, -1] / t_end)
+
+
+def solve_game(U, V) -> tuple[float, float, str]:
+    """The strategy pair the AV decides by: ``(p*, q*, label)``.
+
+    * One ESS: that corner, label ``"(p, q)"``.
+    * Several ESS (a coordination game): the one with the larger AV payoff, ties to the first
+      in :data:`CORNERS` order (AV Yield first, the cautious choice).
+    * No ESS: the time average of the replicator orbit, i.e. the interior rest point
+      (label ``"none"``); in a degenerate game without one, ``(0.5, 0.5)``, which the decision
+      rule ``p* < q*`` reads as Yield (the cautious choice).
+    """
+    U, V = _check_bimatrix(U, V)
+    corners = ess(U, V)
+    if corners:
+        p, q = max(corners, key=lambda c: (_corner_payoff(U, c), -CORNERS.index(c)))
+        return float(p), float(q), f"({p}, {q})"
+    rest = interior_rest_point(U, V)
+    if rest is None:
+        return 0.5, 0.5, "none"
+    return rest[0], rest[1], "none"
+
+
+def _corner_payoff(U: np.ndarray, corner: tuple[int, int]) -> float:
+    """AV payoff at a pure corner ``(p, q)``: AV plays Yield iff p = 1, MV Yield iff q = 1."""
+    p, q = corner
+    return float(U[0 if p == 1 else 1, 0 if q == 1 else 1])
+
+
+def ess_interval(d_av: float, v_av: float, d_mv: float, v_mv: float, omega_av: float,
+                 corner: tuple[int, int], T: float = SAFE_HEADWAY,
+                 t_min: float = T_MIN) -> tuple[float, float]:
+    """The open interval ``(lb, ub)`` of the MV's ``omega`` on which ``corner`` is an ESS.
+
+    ``lambda_1`` (the AV's eigenvalue) does not depend on the MV's style; ``lambda_2`` is affine
+    in it, ``lambda_2(omega) = c0 + c1 omega``, because every payoff is. So the set where both
+    eigenvalues are negative is a half-line (or all/none of the real line), in closed form:
+    ``(-inf, -c0/c1)`` for ``c1 > 0``, ``(-c0/c1, inf)`` for ``c1 < 0``. It is *not* clipped to
+    ``[0, 1]``. ``(nan, nan)`` when the corner is an ESS for no ``omega`` (e.g. ``lambda_1 >= 0``).
+    Arguments as in :func:`payoff_matrices`; ``corner`` is ``(p*, q*)`` with entries 0 or 1.
+    """
+    if tuple(corner) not in CORNERS:
+        raise ValueError(f"corner must be one of {list(CORNERS)}, got {corner!r}")
+    U, V = payoff_matrices(d_av, v_av, d_mv, v_mv, omega_av, np.array([0.0, 1.0]), T, t_min)
+    k = CORNERS.index(tuple(corner))
+    lam = corner_eigenvalues(U, V)[:, k, :]  # rows: omega = 0, omega = 1
+    empty = (float("nan"), float("nan"))
+    if lam[0, 0] >= 0:
+        return empty
+    c0 = float(lam[0, 1])
+    c1 = float(lam[1, 1] - lam[0, 1])
+    if c1 == 0:
+        return (-np.inf, np.inf) if c0 < 0 else empty
+    root = -c0 / c1
+    return (-np.inf, root) if c1 > 0 else (root, np.inf)
