@@ -1,0 +1,344 @@
+"""Gymnasium views of the merge for single-agent RL: the AV is learned, the MVs are traffic.
+
+* :func:`av_env` -- a ``gymnasium.Env``: one episode of the PettingZoo env
+  (:class:`merge_marl.merge_env.MergeParallelEnv`, reused internally) where the caller drives
+  the AV and every MV is driven by its own registered MV policy instance
+  (``make_policy(mv_policy, headway=instance.headway[i], **mv_kwargs)``, ``reset(agent, seed)``),
+  as ``merge_marl.run_episode`` does. Reward = the PettingZoo env's AV reward.
+* :func:`vector_env` -- a ``gymnasium.vector.VectorEnv`` of ``num_envs`` such episodes stepped
+  together on the batched :class:`merge_marl.world.World` (``B = num_envs``): MV observations,
+  the 0.5 s reaction delay and the reactive IDM decisions are computed for all sub-envs and all
+  MVs at once (:func:`merge_marl.idm.mv_acceleration`); ``step`` has no Python loop over
+  sub-environments or vehicles (only the autoreset of finished sub-envs loops over those).
+
+Both share one physics implementation with the PettingZoo env and are bit-identical to it:
+sub-env ``i`` of ``vector_env(B).reset(seed=k)`` equals ``av_env().reset(seed=k + i)`` step for
+step (same observations, rewards, terminations, truncations) whatever ``B``. The vector env
+reproduces the single env's float32 round trips (observations are float32; an MV policy's
+float32 action is what the world applies) so the two agree to the bit.
+
+**Spaces.** Observation: the AV layout of :mod:`merge_marl.observation`,
+``Box(-1e5, 1e5, (56,), float32)``. Action: ``Box([-6, -1.5], [3, 1.5], float32)`` =
+[longitudinal acceleration m/s^2, lateral speed m/s]; values outside are clipped (counted in
+``info["clipped"]``), NaN/inf raise ``ValueError``. The vector env's ``observation_space`` and
+``action_space`` are Gymnasium's batched spaces (``gymnasium.vector.utils.batch_space``) of
+``single_observation_space``/``single_action_space``.
+
+**Autoreset** (vector env): Gymnasium's ``AutoresetMode.NEXT_STEP`` (the 1.x default,
+``metadata["autoreset_mode"]``): the step on which sub-env ``i`` terminates or truncates returns
+its final observation; the *next* ``step`` ignores its action, resets it and returns its first
+observation with reward 0 and ``terminated = truncated = False``. Sub-env ``i``'s generator is
+``numpy.random.default_rng(k + i)`` after ``reset(seed=k)`` and continues across autoresets,
+exactly like ``av_env().reset(seed=k + i)`` followed by ``reset()`` calls.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from merge_marl import road
+from merge_marl.idm import mv_acceleration
+from merge_marl.merge_env import (
+    AV_ACTION_HIGH,
+    AV_ACTION_LOW,
+    OBS_BOUND,
+    R_COLLISION,
+    R_MERGE_FAILED,
+    R_MERGED,
+    W_JERK,
+    W_PROGRESS,
+    MergeParallelEnv,
+)
+from merge_marl.observation import AV_OBS_DIM, av_observations, mv_observations
+from merge_marl.policy import Policy, get_factory
+from merge_marl.scenario import AnyScenario, ScenarioInstance, get_scenario
+from merge_marl.world import World
+
+AV_AGENT = "av_0"
+
+
+def _single_spaces() -> tuple[spaces.Box, spaces.Box]:
+    obs = spaces.Box(-OBS_BOUND, OBS_BOUND, (AV_OBS_DIM,), np.float32)
+    act = spaces.Box(AV_ACTION_LOW, AV_ACTION_HIGH, dtype=np.float32)
+    return obs, act
+
+
+class MergeAVEnv(gymnasium.Env):
+    """Single-agent view: the caller drives ``av_0``; MVs follow ``mv_policy`` (module docs)."""
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}  # noqa: RUF012
+
+    def __init__(self, scenario: str | AnyScenario | dict = "S1",
+                 mv_policy: str | Callable[..., Policy] = "idm", max_cycles: int = 300,
+                 render_mode: str | None = None, mv_kwargs: dict[str, Any] | None = None,
+                 **overrides: Any) -> None:
+        """``scenario``/``overrides``/``max_cycles``/``render_mode`` as for
+        :func:`merge_marl.parallel_env`; ``mv_policy`` a registered MV policy name (or a
+        factory), built per MV with ``headway=`` the MV's time headway and ``**mv_kwargs``."""
+        self._env = MergeParallelEnv(scenario, max_cycles=max_cycles, render_mode=render_mode,
+                                     **overrides)
+        self._factory = get_factory(mv_policy) if isinstance(mv_policy, str) else mv_policy
+        if not callable(self._factory):
+            raise ValueError(f"mv_policy must be a registered policy name or a factory, got "
+                             f"{mv_policy!r}")
+        role = getattr(self._factory, "role", "mv")
+        if role != "mv":
+            raise ValueError(f"mv_policy {mv_policy!r} drives role {role!r}, not 'mv'")
+        self._mv_kwargs = dict(mv_kwargs or {})
+        self.render_mode = render_mode
+        self.observation_space, self.action_space = _single_spaces()
+        self.mv_policies: dict[str, Policy] = {}
+        self._obs: dict[str, np.ndarray] = {}
+
+    @property
+    def parallel_env(self) -> MergeParallelEnv:
+        """The underlying PettingZoo env (``.instance``, ``.world``, ``.agents``)."""
+        return self._env
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        obs, infos = self._env.reset(seed=seed, options=options)
+        inst = self._env.instance
+        self.mv_policies = {}
+        for i, agent in enumerate(self._env.agents[1:]):
+            policy = self._factory(headway=float(inst.headway[i]), **self._mv_kwargs)
+            policy.reset(agent, seed)
+            self.mv_policies[agent] = policy
+        self._obs = obs
+        return obs[AV_AGENT], infos[AV_AGENT]
+
+    def step(self, action: Any):
+        if not self._env.agents:
+            raise RuntimeError("the episode is over (or reset() was not called); call reset()")
+        actions = {agent: p.act(self._obs[agent]) for agent, p in self.mv_policies.items()}
+        actions[AV_AGENT] = action
+        obs, rewards, terms, truncs, infos = self._env.step(actions)
+        self._obs = obs
+        return (obs[AV_AGENT], rewards[AV_AGENT], terms[AV_AGENT], truncs[AV_AGENT],
+                infos[AV_AGENT])
+
+    def render(self):
+        return self._env.render()
+
+    def close(self) -> None:
+        self._env.close()
+        super().close()
+
+
+def av_env(scenario: str | AnyScenario | dict = "S1", mv_policy: str = "idm",
+           **kwargs: Any) -> MergeAVEnv:
+    """The single-agent Gymnasium env (:class:`MergeAVEnv`); ``kwargs``: ``max_cycles``,
+    ``render_mode``, ``mv_kwargs`` and scenario field overrides."""
+    return MergeAVEnv(scenario, mv_policy=mv_policy, **kwargs)
+
+
+@dataclasses.dataclass
+class _DelayRing:
+    """Batched reaction delay: ``push(x)`` returns, per sub-env, what was pushed ``steps`` pushes
+    ago, or the first value pushed since that sub-env's reset while fewer exist (the semantics
+    of :class:`merge_marl.idm.DelayLine`). Resetting a row fills its whole history with the
+    first value, which gives exactly that."""
+
+    steps: int
+    buf: list[np.ndarray] = dataclasses.field(default_factory=list)
+    head: int = 0
+
+    def fill(self, x: np.ndarray) -> None:
+        self.buf = [x.copy() for _ in range(self.steps + 1)]
+        self.head = 0
+
+    def fill_rows(self, rows: np.ndarray, x_rows: np.ndarray) -> None:
+        for b in self.buf:
+            b[rows] = x_rows
+
+    def push(self, x: np.ndarray) -> np.ndarray:
+        # slot head holds the value pushed `steps` pushes ago; it is replaced by x afterwards
+        n = self.steps + 1
+        self.buf[self.head] = x
+        self.head = (self.head + 1) % n
+        return self.buf[self.head]
+
+
+class MergeVectorEnv(VectorEnv):
+    """``num_envs`` AV episodes with reactive IDM traffic on one batched world (module docs)."""
+
+    metadata = {  # noqa: RUF012
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+        "render_modes": [],
+    }
+
+    def __init__(self, num_envs: int, scenario: str | AnyScenario | dict = "S1",
+                 max_cycles: int = 300, mv_kwargs: dict[str, Any] | None = None,
+                 **overrides: Any) -> None:
+        """``num_envs`` sub-envs of ``scenario`` (with field ``overrides``); ``max_cycles``
+        caps an episode's steps; ``mv_kwargs`` are the IDM MVs' keyword arguments
+        (as for :class:`merge_marl.policies.idm.IDMPolicy`: ``rule``, ``params``, ``omega``,
+        IDM parameter overrides; the headway always comes from the scenario instance)."""
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) \
+                or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if not isinstance(max_cycles, int) or max_cycles < 1:
+            raise ValueError(f"max_cycles must be a positive integer, got {max_cycles!r}")
+        from merge_marl.policies.idm import IDMPolicy  # validates mv_kwargs like av_env does
+
+        mv_kwargs = dict(mv_kwargs or {})
+        if "headway" in mv_kwargs:
+            raise ValueError("mv_kwargs may not set 'headway': it comes from the scenario")
+        proto = IDMPolicy(headway=1.0, **mv_kwargs)
+        self._idm_params = proto.params
+        self._rule = proto.rule
+        self._omega_override = mv_kwargs.get("omega")
+        self.num_envs = int(num_envs)
+        self.scenario = get_scenario(scenario, **overrides)
+        self.max_cycles = max_cycles
+        self.n_slots = 1 + int(self.scenario.n_mv_max)
+        self.single_observation_space, self.single_action_space = _single_spaces()
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.render_mode = None
+        self._rngs = [np.random.default_rng() for _ in range(self.num_envs)]
+        self._delay = _DelayRing(self._idm_params.delay_steps)
+        self.world: World | None = None
+        self.instances: list[ScenarioInstance] = []
+
+    # ------------------------------------------------------------------ resets
+    def _sample(self, rows: Sequence[int]) -> list[ScenarioInstance]:
+        insts = [self.scenario.sample(self._rngs[b]) for b in rows]
+        for b, inst in zip(rows, insts, strict=True):
+            self.instances[b] = inst
+        return insts
+
+    def _per_env(self, insts: Sequence[ScenarioInstance]) -> tuple[np.ndarray, ...]:
+        """Headway (s), omega and horizon (steps) arrays of ``insts``, padded to the width."""
+        k, m = len(insts), self.n_slots - 1
+        headway = np.ones((k, m))
+        omega = np.full((k, m), 0.5)
+        for j, inst in enumerate(insts):
+            headway[j, :inst.n_mv] = inst.headway
+            omega[j, :inst.n_mv] = inst.omega
+        if self._omega_override is not None:
+            omega[:] = float(self._omega_override)
+        horizon = np.array([min(self.max_cycles, round(inst.duration_s / road.TS))
+                            for inst in insts], dtype=np.int64)
+        return headway, omega, horizon
+
+    def reset(self, *, seed: int | Sequence[int] | None = None, options: dict | None = None):
+        """Reset every sub-env; ``seed=k`` seeds sub-env ``i`` with ``k + i`` (a list gives one
+        seed per sub-env; ``None`` continues each sub-env's generator)."""
+        if seed is not None:
+            seeds = ([seed + i for i in range(self.num_envs)] if isinstance(seed, int | np.integer)
+                     else list(seed))
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"reset(seed=...) got {len(seeds)} seeds for "
+                                 f"{self.num_envs} sub-envs")
+            self._rngs = [np.random.default_rng(s) for s in seeds]
+        self.instances = [None] * self.num_envs  # type: ignore[list-item]
+        insts = self._sample(range(self.num_envs))
+        self.world = World.from_instances(insts, n_slots=self.n_slots)
+        self._headway, self._omega, self._horizon = self._per_env(insts)
+        self._clipped = np.zeros(self.num_envs, dtype=np.int64)
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._mv_obs = mv_observations(self.world).astype(np.float32)
+        self._delay.fill(self._mv_obs)
+        obs = av_observations(self.world).astype(np.float32)
+        return obs, self._infos()
+
+    def _reset_rows(self, rows: np.ndarray) -> None:
+        """Autoreset the sub-envs ``rows`` (after the batched step overwrote them)."""
+        insts = self._sample(rows.tolist())
+        fresh = World.from_instances(insts, n_slots=self.n_slots)
+        w = self.world
+        for f in dataclasses.fields(World):
+            getattr(w, f.name)[rows] = getattr(fresh, f.name)
+        h, o, hz = self._per_env(insts)
+        self._headway[rows] = h
+        self._omega[rows] = o
+        self._horizon[rows] = hz
+        self._clipped[rows] = 0
+
+    # ------------------------------------------------------------------ step
+    def _validated(self, actions: Any) -> tuple[np.ndarray, np.ndarray]:
+        try:
+            act = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError("actions must be a numeric array of shape "
+                             f"({self.num_envs}, 2)") from None
+        if act.shape != (self.num_envs, 2):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 2) = (num_envs, "
+                             f"[accel, lateral speed]), got {act.shape}")
+        bad = ~np.isfinite(act).all(axis=1)
+        if bad.any():
+            raise ValueError(f"non-finite AV action in sub-env(s) {np.flatnonzero(bad).tolist()}")
+        low, high = self.single_action_space.low, self.single_action_space.high
+        clipped = ((act < low) | (act > high)).any(axis=1)
+        return np.clip(act, low, high), clipped
+
+    def step(self, actions: Any):
+        """Step every sub-env with its AV action ``actions[i] = [accel, lateral speed]``."""
+        if self.world is None:
+            raise RuntimeError("call reset() before step()")
+        act, clipped = self._validated(actions)
+        w = self.world
+        # MVs act on what they perceived reaction_delay ago (float32 obs, as a policy sees it)
+        perceived = self._delay.push(self._mv_obs)
+        with np.errstate(all="ignore"):  # padded slots hold far-away dummies
+            mv_acc, _, _ = mv_acceleration(perceived, self._headway, self._omega,
+                                           self._idm_params, self._rule)
+        accel = np.empty((self.num_envs, self.n_slots))
+        accel[:, 0] = act[:, 0]
+        accel[:, 1:] = mv_acc.astype(np.float32)  # the policy's float32 action
+        a_av_before = w.a[:, 0].copy()  # World.step may update in place
+        merged_before = w.merged.copy()
+        w.step(accel, act[:, 1])
+
+        # the PettingZoo env's AV reward, same operations in the same order
+        jerk = (w.a[:, 0] - a_av_before) / road.TS
+        reward = W_PROGRESS * w.v[:, 0] * road.TS - W_JERK * jerk ** 2 * road.TS
+        reward = reward + R_COLLISION * w.crashed[:, 0]
+        reward = np.where(w.merged & ~merged_before, reward + R_MERGED, reward)
+        reward = np.where(w.merge_failed, reward + R_MERGE_FAILED, reward)
+        terminated = w.done()
+        truncated = ~terminated & (w.step_count >= self._horizon)
+        self._clipped += clipped
+
+        rows = np.flatnonzero(self._autoreset)
+        if rows.size:  # NEXT_STEP autoreset: these rows ended last step, their action is ignored
+            self._reset_rows(rows)
+            reward[rows] = 0.0
+            terminated[rows] = False
+            truncated[rows] = False
+        self._autoreset = terminated | truncated
+        self._mv_obs = mv_observations(w).astype(np.float32)
+        if rows.size:
+            self._delay.fill_rows(rows, self._mv_obs[rows])
+        obs = av_observations(w).astype(np.float32)
+        return obs, reward, terminated, truncated, self._infos()
+
+    def _infos(self) -> dict[str, np.ndarray]:
+        w = self.world
+        info = {"collision": w.collided.copy(), "merged": w.merged.copy(),
+                "merge_failed": w.merge_failed.copy(), "step": w.step_count.copy(),
+                "clipped": self._clipped.copy()}
+        every = np.ones(self.num_envs, dtype=bool)
+        return {**info, **{f"_{k}": every for k in info}}
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self.world = None
+
+
+def vector_env(num_envs: int, scenario: str | AnyScenario | dict = "S1",
+               **kwargs: Any) -> MergeVectorEnv:
+    """The batched Gymnasium vector env (:class:`MergeVectorEnv`); ``kwargs``: ``max_cycles``,
+    ``mv_kwargs`` and scenario field overrides."""
+    return MergeVectorEnv(num_envs, scenario, **kwargs)
+
+
+__all__ = ["MergeAVEnv", "MergeVectorEnv", "av_env", "vector_env"]
