@@ -1,0 +1,282 @@
+"""The shared longitudinal MPC of the baselines (BASELINES.md, "Longitudinal MPC QP").
+
+One CVXPY problem per :class:`LongitudinalMPC` instance, built once in ``__init__`` from
+``cp.Parameter`` objects (DPP-compliant, checked), solved with Clarabel; each :meth:`solve` only
+re-binds parameter values. Both branches (Merge, Yield) share the problem: the branch changes
+the *values* of the soft-constraint coefficient parameters, never the problem's structure.
+
+Model (identical to :class:`merge_marl.world.World`, forward Euler, ``Ts = 0.1`` s)::
+
+    p_{k+1} = p_k + v_k Ts,   v_{k+1} = v_k + u_k Ts,   k = 0..N-1,  (p_0, v_0) = the AV now
+
+Hard constraints: ``0 <= v_k <= v_cap``, ``U_MIN <= u_k <= U_MAX`` (-4, 2.5 m/s^2),
+``|u_k - u_{k-1}| <= J_MAX * Ts`` (``J_MAX = 3`` m/s^3; ``u_{-1}`` the last applied acceleration,
+clipped into the input bounds), ``0 <= eps_k <= eps_max``. ``v_cap = max(v_max, v_0)`` so an AV
+that starts above ``v_max`` is not declared infeasible for it.
+
+Soft constraints (rows ``k = 1..N``, slack ``eps_k``, the same slack for every row of step k),
+written generically as ``a_k p_k + b_k v_k + eps_k >= c_k`` with ``a, b, c`` parameters filled in
+NumPy (this keeps the problem DPP: a parameter only ever multiplies a variable)::
+
+    Merge: p_k - p^_k >= L + s0 + T_h v^_k          where the opponent is in the conflict zone
+    Yield: p^_k - p_k >= L + s0 + T_h v_k            where the opponent is in the conflict zone
+           p_k <= 0                                  while the opponent has not passed the merge
+                                                     point (only while the AV is upstream of it)
+    Leader (both branches, when given): p^l_k - p_k >= L + s0 + T_h v_k
+
+``L = VEHICLE_LENGTH`` (5 m) is the centre distance of touching cars; ``s0 = 2`` m and
+``T_h = 1`` s (chosen: IDM's ``s0`` and a 1 s headway). The opponent is *in the conflict zone*
+at step k when its predicted position is at least ``-zone`` (``zone = 10`` m before the merge
+point): from there on it can be beside or behind the AV in the main lane.
+
+Cost: ``sum_k w_v (v_k - v_ref)^2 + w_u u_k^2 + w_j (u_k - u_{k-1})^2 + rho eps_k^2`` with
+``w_v = 1, w_u = 1, w_j = 5, rho = 1e4`` (BASELINES.md's starting weights).
+
+Failure and fallback: the slack is bounded (``eps_max = 2`` m), so a gap that cannot be reached
+makes the QP *infeasible*, and Clarabel says so. On any status other than optimal (infeasible,
+solver error, inaccurate) or a NaN in the solution, :meth:`solve` returns ``ok=False``,
+``cost=inf`` and the **fallback acceleration**: comfortable braking at ``FALLBACK_DECEL``
+(-2 m/s^2), reached from the last applied acceleration within the jerk limit
+(``clip(-2, u_prev - J_MAX Ts, u_prev + J_MAX Ts)``); ``solver_failures`` counts these. It never
+raises for a solver problem (only for malformed input, with a ValueError naming it).
+
+``cvxpy`` is imported inside ``__init__`` so importing this module stays cheap.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from merge_marl import road
+
+U_MIN: float = -4.0
+U_MAX: float = 2.5
+J_MAX: float = 3.0
+FALLBACK_DECEL: float = -2.0
+BRANCHES = ("merge", "yield")
+_OPTIMAL = ("optimal",)
+
+
+@dataclass(frozen=True)
+class MPCResult:
+    """One solve. ``accel`` (m/s^2) is the first control, or the fallback when ``not ok``;
+    ``u`` ``(N,)`` controls, ``p``/``v`` ``(N+1,)`` predicted positions (m) and speeds (m/s)
+    (NaN arrays when not ok), ``cost`` the optimal value (``inf`` when not ok), ``status`` the
+    CVXPY status string (or ``"nan"`` / ``"error: ..."``), ``max_slack`` (m)."""
+
+    ok: bool
+    accel: float
+    u: np.ndarray
+    p: np.ndarray
+    v: np.ndarray
+    cost: float
+    status: str
+    max_slack: float = math.nan
+
+
+class LongitudinalMPC:
+    """The baselines' longitudinal QP, built once, re-solved with new parameter values.
+
+    ``horizon`` N steps of ``road.TS``; ``v_max`` (m/s); weights ``w_v, w_u, w_j, rho``; gap
+    terms ``s0`` (m), ``time_headway`` (s); ``zone`` (m before the merge point where the conflict
+    zone starts); ``eps_max`` (m, bound on the slack). See the module docstring.
+    """
+
+    def __init__(self, horizon: int = 30, *, v_max: float = 20.0, w_v: float = 1.0,
+                 w_u: float = 1.0, w_j: float = 5.0, rho: float = 1.0e4, s0: float = 2.0,
+                 time_headway: float = 1.0, zone: float = 10.0, eps_max: float = 2.0) -> None:
+        import cvxpy as cp
+
+        if not isinstance(horizon, int) or horizon < 2:
+            raise ValueError(f"horizon must be an integer >= 2, got {horizon!r}")
+        for name, val in (("v_max", v_max), ("w_v", w_v), ("w_u", w_u), ("w_j", w_j),
+                          ("rho", rho), ("s0", s0), ("time_headway", time_headway),
+                          ("zone", zone), ("eps_max", eps_max)):
+            if not (isinstance(val, (int, float)) and math.isfinite(val) and val >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {val!r}")
+        self.horizon = N = horizon
+        self.v_max, self.s0, self.time_headway, self.zone = v_max, s0, time_headway, zone
+        self.eps_max = eps_max
+        self.solver_failures = 0
+        self.problems_built = 0
+        self.solves = 0
+        ts = road.TS
+
+        # Variables are p_1..p_N, v_1..v_N, u_0..u_{N-1}, eps_1..eps_N (sparse; the initial
+        # state enters as parameters). Rows use a parameter times a variable only (DPP).
+        self._p0 = cp.Parameter(name="p0")
+        self._v0 = cp.Parameter(name="v0")
+        self._u_prev = cp.Parameter(name="u_prev")
+        self._v_cap = cp.Parameter(name="v_cap")
+        # soft rows: 0 opponent gap, 1 hold line, 2 leader gap; a_k p_k + b_k v_k + eps_k >= c_k
+        self._a = cp.Parameter((3, N), name="a")
+        self._b = cp.Parameter((3, N), name="b")
+        self._c = cp.Parameter((3, N), name="c")
+
+        p = cp.Variable(N, name="p")
+        v = cp.Variable(N, name="v")
+        u = cp.Variable(N, name="u")
+        eps = cp.Variable(N, name="eps")
+        du = cp.hstack([u[:1] - self._u_prev, cp.diff(u)])
+        cons = [
+            p[0] == self._p0 + ts * self._v0, v[0] == self._v0 + ts * u[0],
+            p[1:] == p[:-1] + ts * v[:-1], v[1:] == v[:-1] + ts * u[1:],
+            v >= 0, v <= self._v_cap,
+            u >= U_MIN, u <= U_MAX, du <= J_MAX * ts, du >= -J_MAX * ts,
+            eps >= 0, eps <= eps_max,
+        ]
+        for r in range(3):
+            cons.append(cp.multiply(self._a[r], p) + cp.multiply(self._b[r], v) + eps
+                        >= self._c[r])
+        # Cost expanded into 0.5 x'Px + q'x + r with a constant sparse P, so CVXPY passes it
+        # to Clarabel without auxiliary variables (sum_squares of an affine expression adds some):
+        # w_v sum (v - v_ref)^2 + w_u sum u^2 + w_j [(u_0 - u_prev)^2 + sum (u_k - u_{k-1})^2]
+        # + rho sum eps^2.
+        import scipy.sparse as sp
+        diff = sp.diags([np.ones(N), -np.ones(N - 1)], [0, -1], shape=(N, N))  # row 0 = u_0
+        hess_u = w_u * sp.identity(N) + w_j * (diff.T @ diff)
+        self._q_v = cp.Parameter(N, name="q_v")     # -2 w_v v_ref
+        self._q_u0 = cp.Parameter(name="q_u0")      # -2 w_j u_prev
+        self._r = cp.Parameter(nonneg=True, name="r")  # N w_v v_ref^2 + w_j u_prev^2
+        self._w_v, self._w_u, self._w_j, self._rho = w_v, w_u, w_j, rho
+        cost = (w_v * cp.sum_squares(v) + cp.quad_form(u, sp.csc_matrix(hess_u), assume_PSD=True)
+                + rho * cp.sum_squares(eps) + self._q_v @ v + self._q_u0 * u[0] + self._r)
+        self.problem = cp.Problem(cp.Minimize(cost), cons)
+        if not self.problem.is_dpp():
+            raise RuntimeError("the MPC problem is not DPP; it would be recompiled every solve")
+        self.problems_built += 1
+        self._u, self._eps = u, eps
+        self._cp = cp
+
+    # ------------------------------------------------------------------ helpers
+    def fallback(self, a_prev: float) -> float:
+        """The safe acceleration (m/s^2) used when the QP fails: see the module docstring."""
+        a_prev = float(np.clip(a_prev, U_MIN, U_MAX)) if math.isfinite(a_prev) else 0.0
+        step = J_MAX * road.TS
+        return float(np.clip(FALLBACK_DECEL, a_prev - step, a_prev + step))
+
+    def _prediction(self, name: str, arr) -> np.ndarray | None:
+        if arr is None:
+            return None
+        x = np.asarray(arr, dtype=float)
+        if x.shape != (self.horizon + 1,):
+            raise ValueError(f"{name} must have shape ({self.horizon + 1},) (horizon + 1), "
+                             f"got {x.shape}")
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"{name} contains NaN or inf")
+        return x
+
+    def soft_rows(self, s: float, branch: str, opp_s=None, opp_v=None, leader_s=None,
+                  leader_v=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The ``(a, b, c)`` coefficient arrays ``(3, N)`` of the soft rows for this state."""
+        N = self.horizon
+        a, b, c = np.zeros((3, N)), np.zeros((3, N)), np.zeros((3, N))
+        gap0 = road.VEHICLE_LENGTH + self.s0
+        th = self.time_headway
+        opp_s = self._prediction("opp_s", opp_s)
+        opp_v = self._prediction("opp_v", opp_v)
+        leader_s = self._prediction("leader_s", leader_s)
+        leader_v = self._prediction("leader_v", leader_v)
+        if (opp_s is None) != (opp_v is None):
+            raise ValueError("give both opp_s and opp_v, or neither")
+        if (leader_s is None) != (leader_v is None):
+            raise ValueError("give both leader_s and leader_v, or neither")
+        if opp_s is not None:
+            ps, vs = opp_s[1:], opp_v[1:]
+            in_zone = (ps >= -self.zone).astype(float)
+            if branch == "merge":
+                a[0] = in_zone
+                c[0] = in_zone * (ps + gap0 + th * vs)
+            else:
+                a[0], b[0] = -in_zone, -th * in_zone
+                c[0] = in_zone * (gap0 - ps)
+                if s < 0.0:  # hold at the merge point until the opponent has passed it
+                    hold = (ps < 0.0).astype(float)
+                    a[1] = -hold
+        if leader_s is not None:
+            a[2], b[2] = -1.0, -th
+            c[2] = gap0 - leader_s[1:]
+        return a, b, c
+
+    # ------------------------------------------------------------------ solve
+    def solve(self, s: float, v: float, a_prev: float, v_ref: float, branch: str = "merge",
+              opp_s=None, opp_v=None, leader_s=None, leader_v=None) -> MPCResult:
+        """Solve the QP from the AV state ``s`` (m), ``v`` (m/s), last applied acceleration
+        ``a_prev`` (m/s^2), reference speed ``v_ref`` (m/s), for ``branch`` "merge"/"yield".
+
+        ``opp_*``/``leader_*`` are predictions of length ``horizon + 1`` (index 0 = now) of the
+        opponent MV and of the main-road leader, or None when absent.
+        """
+        if branch not in BRANCHES:
+            raise ValueError(f"unknown branch {branch!r}; valid: {list(BRANCHES)}")
+        for name, val in (("s", s), ("v", v), ("a_prev", a_prev), ("v_ref", v_ref)):
+            if not math.isfinite(val):
+                raise ValueError(f"{name} must be finite, got {val!r}")
+        a, b, c = self.soft_rows(s, branch, opp_s, opp_v, leader_s, leader_v)
+        v0 = max(float(v), 0.0)
+        self._p0.value = float(s)
+        self._v0.value = v0
+        self._u_prev.value = float(np.clip(a_prev, U_MIN, U_MAX))
+        up = self._u_prev.value
+        self._q_v.value = np.full(self.horizon, -2.0 * self._w_v * float(v_ref))
+        self._q_u0.value = -2.0 * self._w_j * up
+        self._r.value = self.horizon * self._w_v * float(v_ref) ** 2 + self._w_j * up * up
+        self._v_cap.value = max(self.v_max, v0)
+        self._a.value, self._b.value, self._c.value = a, b, c
+        self.solves += 1
+        try:
+            self.problem.solve(solver=self._cp.CLARABEL)
+            status = str(self.problem.status)
+        except self._cp.error.SolverError as exc:  # numerical trouble inside Clarabel
+            status = f"error: {exc}"
+        if status in _OPTIMAL:
+            u, cost = self._u.value, self.problem.value
+            if (u is not None and np.all(np.isfinite(u)) and cost is not None
+                    and math.isfinite(cost)):
+                p, vv = rollout(float(s), v0, u)
+                eps = np.maximum(self._eps.value, 0.0)
+                # the objective re-evaluated from the solution in NumPy: CVXPY's value carries
+                # the cancellation of the expanded constant term (~1e-5 absolute)
+                du = np.diff(np.concatenate(([self._u_prev.value], u)))
+                cost = (self._w_v * np.sum((vv[1:] - v_ref) ** 2) + self._w_u * np.sum(u * u)
+                        + self._w_j * np.sum(du * du) + self._rho * np.sum(eps * eps))
+                return MPCResult(True, float(u[0]), np.array(u), p, vv, float(cost), status,
+                                 float(np.max(eps)))
+            status = "nan"
+        self.solver_failures += 1
+        nan = np.full(self.horizon + 1, np.nan)
+        return MPCResult(False, self.fallback(a_prev), nan[:-1].copy(), nan, nan.copy(),
+                         math.inf, status)
+
+
+def rollout(s: float, v: float, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and speeds ``(N+1,)`` under controls ``u`` by the simulator's forward Euler
+    (``p += v Ts`` with the old speed, then ``v += u Ts``), without the speed floor."""
+    ts = road.TS
+    vv = np.concatenate(([v], v + ts * np.cumsum(u)))
+    p = np.concatenate(([s], s + ts * np.cumsum(vv[:-1])))
+    return p, vv
+
+
+def constant_acceleration_prediction(s: float, v: float, a: float, horizon: int,
+                                     decay_time: float | None = None) -> tuple[np.ndarray,
+                                                                              np.ndarray]:
+    """Forward-Euler prediction ``(s_k, v_k)``, ``k = 0..horizon``, of a vehicle at ``s`` (m),
+    ``v`` (m/s) with acceleration ``a`` (m/s^2), speed floored at 0 as in the simulator.
+
+    With ``decay_time`` ``T_d`` (s) the acceleration decreases linearly,
+    ``a(t) = a * max(0, 1 - t / T_d)`` (SE-MPC's MV model); without it, it stays constant.
+    """
+    ts = road.TS
+    t = np.arange(horizon) * ts
+    acc = np.full(horizon, float(a)) if decay_time is None else \
+        float(a) * np.maximum(0.0, 1.0 - t / decay_time)
+    ss, vs = np.empty(horizon + 1), np.empty(horizon + 1)
+    ss[0], vs[0] = s, max(v, 0.0)
+    for k in range(horizon):
+        ss[k + 1] = ss[k] + vs[k] * ts
+        vs[k + 1] = max(vs[k] + acc[k] * ts, 0.0)
+    return ss, vs

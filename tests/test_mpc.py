@@ -1,0 +1,208 @@
+"""The shared longitudinal MPC: bounds, jerk, gaps, fallback, built once, optimal vs SciPy."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from merge_marl import road
+from merge_marl.mpc import (
+    FALLBACK_DECEL,
+    J_MAX,
+    U_MAX,
+    U_MIN,
+    LongitudinalMPC,
+    constant_acceleration_prediction,
+    rollout,
+)
+from merge_marl.world import World
+
+TOL = 1e-5
+GAP0 = road.VEHICLE_LENGTH + 2.0  # L + s0
+
+
+@pytest.fixture(scope="module")
+def mpc() -> LongitudinalMPC:
+    return LongitudinalMPC()
+
+
+def check_trajectory(m: LongitudinalMPC, r, s, v, a_prev) -> None:
+    """Every hard bound and the jerk limit, read off the returned trajectory."""
+    assert r.u.shape == (m.horizon,) and r.p.shape == r.v.shape == (m.horizon + 1,)
+    assert r.p[0] == pytest.approx(s) and r.v[0] == pytest.approx(max(v, 0.0))
+    assert np.all(r.u >= U_MIN - TOL) and np.all(r.u <= U_MAX + TOL)
+    du = np.diff(np.concatenate(([np.clip(a_prev, U_MIN, U_MAX)], r.u)))
+    assert np.all(np.abs(du) <= J_MAX * road.TS + TOL)
+    assert np.all(r.v >= -TOL) and np.all(r.v <= max(m.v_max, v) + TOL)
+    # dynamics: the simulator's forward Euler
+    assert np.allclose(np.diff(r.p), road.TS * r.v[:-1], atol=1e-8)
+    assert np.allclose(np.diff(r.v), road.TS * r.u, atol=1e-8)
+    assert r.accel == pytest.approx(r.u[0])
+
+
+def test_built_once_dpp_and_same_problem(mpc):
+    problem = mpc.problem
+    assert problem.is_dpp()
+    built = mpc.problems_built
+    for k in range(5):
+        mpc.solve(-50.0 + k, 10.0, 0.0, 12.0, "merge" if k % 2 else "yield",
+                  *constant_acceleration_prediction(-70.0, 11.0, 0.0, mpc.horizon))
+    assert mpc.problem is problem
+    assert mpc.problems_built == built == 1
+
+
+def test_random_feasible_states_meet_bounds_and_gaps(mpc):
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        s = rng.uniform(-80, 40)
+        v = rng.uniform(2, 16)
+        a_prev = rng.uniform(-3, 2.5)
+        v_ref = rng.uniform(5, 15)
+        branch = ("merge", "yield")[rng.integers(2)]
+        # feasible by construction: the MV well behind (merge) or well ahead (yield)
+        offset = -rng.uniform(20, 60) if branch == "merge" else rng.uniform(20, 50)
+        opp = constant_acceleration_prediction(s + offset, v + rng.uniform(-3, 0.5),
+                                               rng.uniform(-0.5, 0.5), mpc.horizon)
+        r = mpc.solve(s, v, a_prev, v_ref, branch, *opp)
+        assert r.ok, (s, v, a_prev, v_ref, branch, r.status)
+        check_trajectory(mpc, r, s, v, a_prev)
+        ps, vs = opp[0][1:], opp[1][1:]
+        zone = ps >= -mpc.zone
+        if branch == "merge":
+            slack = r.p[1:] - ps - (GAP0 + mpc.time_headway * vs)
+        else:
+            slack = ps - r.p[1:] - (GAP0 + mpc.time_headway * r.v[1:])
+        # the soft gap holds up to the reported slack, which is bounded by eps_max
+        assert np.all(slack[zone] >= -r.max_slack - TOL)
+        assert r.max_slack <= mpc.eps_max + TOL
+
+
+def test_gap_holds_exactly_when_reachable(mpc):
+    # AV 30 m ahead of an equally fast MV: the merge gap is easy, no slack is used
+    opp = constant_acceleration_prediction(-40.0, 10.0, 0.0, mpc.horizon)
+    r = mpc.solve(-10.0, 10.0, 0.0, 10.0, "merge", *opp)
+    assert r.ok and r.max_slack < 1e-4
+    need = GAP0 + mpc.time_headway * opp[1][1:]
+    assert np.all(r.p[1:] - opp[0][1:] >= need - TOL)
+    # yield with the MV ahead and past the merge point; the AV upstream holds behind the line
+    opp = constant_acceleration_prediction(5.0, 12.0, 0.0, mpc.horizon)
+    r = mpc.solve(-40.0, 10.0, 0.0, 12.0, "yield", *opp)
+    assert r.ok and r.max_slack < 1e-4
+    assert np.all(opp[0][1:] - r.p[1:] >= GAP0 + mpc.time_headway * r.v[1:] - TOL)
+
+
+def test_yield_hold_line_and_leader(mpc):
+    # MV will not reach the merge point within the horizon: the AV must stay at p <= 0
+    opp = constant_acceleration_prediction(-60.0, 5.0, 0.0, mpc.horizon)
+    r = mpc.solve(-40.0, 8.0, 0.0, 12.0, "yield", *opp)
+    assert r.ok
+    assert np.all(r.p <= r.max_slack + TOL)
+    assert r.p[-1] > -40.0 + 5.0  # it still advances toward the line
+    # a slow leader caps the AV
+    lead = constant_acceleration_prediction(0.0, 6.0, 0.0, mpc.horizon)
+    r = mpc.solve(-20.0, 10.0, 0.0, 12.0, "merge", leader_s=lead[0], leader_v=lead[1])
+    assert r.ok
+    assert np.all(lead[0][1:] - r.p[1:] >= GAP0 + mpc.time_headway * r.v[1:] - r.max_slack
+                  - TOL)
+    assert r.u[0] < 0
+
+
+def test_infeasible_gap_returns_fallback_and_counts():
+    m = LongitudinalMPC()
+    # the MV is 20 m ahead and in the conflict zone now: "merge" cannot open a gap in 0.1 s
+    opp = constant_acceleration_prediction(-5.0, 10.0, 0.0, m.horizon)
+    r = m.solve(-25.0, 10.0, 0.5, 12.0, "merge", *opp)
+    assert not r.ok and r.status == "infeasible"
+    assert m.solver_failures == 1
+    assert math.isinf(r.cost) and np.all(np.isnan(r.u))
+    # comfortable braking, reached within the jerk limit from +0.5 m/s^2
+    assert r.accel == pytest.approx(0.5 - J_MAX * road.TS)
+    assert m.fallback(-1.9) == pytest.approx(FALLBACK_DECEL)
+    # the same instance keeps working afterwards
+    assert m.solve(-25.0, 10.0, 0.5, 12.0, "yield", *opp).ok
+    assert m.solver_failures == 1
+
+
+def test_unconstrained_optimum_is_cruise(mpc):
+    r = mpc.solve(-100.0, 10.0, 0.0, 10.0, "merge")
+    assert r.ok and np.allclose(r.u, 0.0, atol=1e-6) and r.cost == pytest.approx(0.0, abs=1e-4)
+
+
+def test_optimal_value_matches_scipy():
+    """Independent check: SLSQP on the same QP (small horizon) reaches the same optimum."""
+    m = LongitudinalMPC(horizon=8)
+    s, v, a_prev, v_ref = -30.0, 9.0, 0.2, 13.0
+    lead = constant_acceleration_prediction(-12.0, 8.0, 0.0, 8)
+    r = m.solve(s, v, a_prev, v_ref, "merge", leader_s=lead[0], leader_v=lead[1])
+    assert r.ok
+    th, ts = m.time_headway, road.TS
+
+    def parts(x):
+        u, eps = x[:8], x[8:]
+        p, vv = rollout(s, v, u)
+        return u, eps, p[1:], vv[1:]
+
+    def cost(x):
+        u, eps, _, vv = parts(x)
+        du = np.diff(np.concatenate(([a_prev], u)))
+        return np.sum((vv - v_ref) ** 2) + np.sum(u ** 2) + 5 * np.sum(du ** 2) + 1e4 * np.sum(
+            eps ** 2)
+
+    def ineq(x):
+        u, eps, p, vv = parts(x)
+        du = np.diff(np.concatenate(([a_prev], u)))
+        return np.concatenate([u - U_MIN, U_MAX - u, J_MAX * ts - du, J_MAX * ts + du, vv,
+                               m.v_max - vv, eps, m.eps_max - eps,
+                               lead[0][1:] - p - GAP0 - th * vv + eps])
+
+    res = minimize(cost, np.zeros(16), constraints=[{"type": "ineq", "fun": ineq}],
+                   method="SLSQP", options={"ftol": 1e-12, "maxiter": 500})
+    assert res.success
+    assert r.cost == pytest.approx(res.fun, rel=1e-4, abs=1e-6)
+    assert np.allclose(r.u, res.x[:8], atol=1e-3)
+
+
+def test_rollout_matches_world():
+    u = np.array([1.0, 0.5, -1.0, -2.0, 0.0])
+    p, v = rollout(-20.0, 8.0, u)
+    from merge_marl.scenario import get_scenario
+    inst = get_scenario("S1").sample(np.random.default_rng(0))
+    w = World.from_instances([inst])
+    w.s[0, 0], w.v[0, 0] = -20.0, 8.0
+    for k, uk in enumerate(u):
+        acc = np.zeros((1, w.n_slots))
+        acc[0, 0] = uk
+        w.step(acc, np.zeros(1))
+        assert w.s[0, 0] == pytest.approx(p[k + 1]) and w.v[0, 0] == pytest.approx(v[k + 1])
+
+
+def test_deterministic(mpc):
+    opp = constant_acceleration_prediction(-50.0, 11.0, 0.3, mpc.horizon)
+    r1 = mpc.solve(-45.0, 10.0, 0.1, 12.0, "yield", *opp)
+    r2 = mpc.solve(-45.0, 10.0, 0.1, 12.0, "yield", *opp)
+    assert np.array_equal(r1.u, r2.u) and r1.cost == r2.cost
+
+
+def test_bad_input_names_the_problem(mpc):
+    with pytest.raises(ValueError, match="branch"):
+        mpc.solve(0.0, 10.0, 0.0, 10.0, "overtake")
+    with pytest.raises(ValueError, match="opp_s"):
+        mpc.solve(0.0, 10.0, 0.0, 10.0, "merge", np.zeros(5), np.zeros(5))
+    with pytest.raises(ValueError, match="v must be finite"):
+        mpc.solve(0.0, float("nan"), 0.0, 10.0)
+    with pytest.raises(ValueError, match="leader"):
+        mpc.solve(0.0, 10.0, 0.0, 10.0, leader_s=np.zeros(31))
+    with pytest.raises(ValueError, match="horizon"):
+        LongitudinalMPC(horizon=1)
+    with pytest.raises(ValueError, match="rho"):
+        LongitudinalMPC(rho=-1.0)
+
+
+def test_decaying_prediction():
+    s, v = constant_acceleration_prediction(0.0, 10.0, 1.0, 20, decay_time=1.0)
+    # a(t) = 1 - t for t < 1 s, then 0: speed gain = sum_k (1 - 0.1 k) * 0.1 for k = 0..9
+    assert v[-1] == pytest.approx(10.0 + sum((1 - 0.1 * k) * 0.1 for k in range(10)))
+    assert np.allclose(np.diff(s), 0.1 * v[:-1])
