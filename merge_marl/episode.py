@@ -1,0 +1,105 @@
+"""Run one recorded, scored episode: :func:`run_episode` -> :class:`Episode`.
+
+The AV is driven by ``av_policy`` (a registered name or an instance); every MV by its own
+instance of ``mv_policy`` built with that MV's IDM time headway from the scenario instance
+(``env.instance.headway``). The AV never sees the styles: it gets its observation only. Every
+policy is reset with ``(agent, seed)``. Each step the AV's ``last_decision`` (when it has one) is
+handed to the env for rendering and recorded; its ``act`` is timed with ``time.perf_counter``
+and the latency kept apart from the physics.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from merge_marl import metrics
+from merge_marl.merge_env import parallel_env
+from merge_marl.policy import Policy, make_policy
+from merge_marl.scenario import AnyScenario
+from merge_marl.trajectory import Recorder, Trajectory
+
+
+@dataclass
+class Episode:
+    """A finished episode: its :class:`Trajectory` and its metrics (:func:`metrics.compute`)."""
+
+    trajectory: Trajectory
+    metrics: dict[str, Any]
+
+
+def _policy_name(spec: Any) -> str:
+    if isinstance(spec, str):
+        return spec
+    cls = spec if isinstance(spec, type) else type(spec)
+    return getattr(cls, "name", None) or cls.__name__
+
+
+def _mv_factory(mv_policy: str | Callable[..., Policy],
+                mv_kwargs: dict[str, Any]) -> Callable[[float], Policy]:
+    if isinstance(mv_policy, str):
+        return lambda headway: make_policy(mv_policy, headway=headway, **mv_kwargs)
+    if isinstance(mv_policy, type) or (callable(mv_policy) and not isinstance(mv_policy, Policy)):
+        return lambda headway: mv_policy(headway=headway, **mv_kwargs)
+    raise TypeError("mv_policy must be a registered name or a factory called as "
+                    "factory(headway=T, **mv_kwargs): every MV needs its own instance, got "
+                    f"an instance of {type(mv_policy).__name__}")
+
+
+def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, seed: int | None,
+                mv_policy: str | Callable[..., Policy] = "idm", av_kwargs: dict | None = None,
+                mv_kwargs: dict | None = None, **overrides: Any) -> Episode:
+    """Run one episode of ``scenario`` and return its trajectory and metrics.
+
+    ``av_policy``: a registered name or a policy class (built with ``av_kwargs``), or an
+    instance (used as is).
+    ``mv_policy``: a registered name or a factory, called once per MV as
+    ``factory(headway=T_i, **mv_kwargs)``. ``seed`` seeds the env's reset and every policy's
+    reset. ``overrides`` go to :func:`merge_marl.parallel_env` (scenario fields such as
+    ``duration_s``, or ``max_cycles``).
+    """
+    av_kwargs = dict(av_kwargs or {})
+    mv_kwargs = dict(mv_kwargs or {})
+    if isinstance(av_policy, str):
+        av = make_policy(av_policy, **av_kwargs)
+    elif isinstance(av_policy, type):
+        av = av_policy(**av_kwargs)
+    else:
+        if av_kwargs:
+            raise TypeError("av_kwargs only apply when av_policy is a registered name")
+        av = make_policy(av_policy)
+    new_mv = _mv_factory(mv_policy, mv_kwargs)
+
+    env = parallel_env(scenario, **overrides)
+    obs, _ = env.reset(seed=seed)
+    inst = env.instance
+    agents = list(env.agents)
+    mvs = {agent: new_mv(float(h)) for agent, h in zip(agents[1:], inst.headway, strict=True)}
+    av.reset("av_0", seed)
+    for agent, policy in mvs.items():
+        policy.reset(agent, seed)
+
+    has_decision = hasattr(av, "last_decision")
+    recorder = Recorder(agents, env.horizon)
+    recorder.record_state(env.world)
+    clock = time.perf_counter
+    while env.agents:
+        t0 = clock()
+        av_action = av.act(obs["av_0"])
+        elapsed = clock() - t0
+        decision = av.last_decision if has_decision else None
+        if has_decision:
+            env.set_av_decision(decision)
+        recorder.record_decision(decision, elapsed)
+        actions = {agent: policy.act(obs[agent]) for agent, policy in mvs.items()}
+        actions["av_0"] = av_action
+        obs, _, _, _, _ = env.step(actions)
+        recorder.record_state(env.world)
+
+    traj = recorder.finish(env.world, scenario=inst.name, seed=seed, omega_true=inst.omega,
+                           headway=inst.headway, conv_length=inst.conv_length,
+                           av_policy=_policy_name(av_policy), mv_policy=_policy_name(mv_policy))
+    env.close()
+    return Episode(trajectory=traj, metrics=metrics.compute(traj))

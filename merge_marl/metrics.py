@@ -1,0 +1,344 @@
+"""The shared metric suite (DESIGN.md section 9): pure functions of a recorded :class:`Trajectory`.
+
+Every comparison in the project is scored by :func:`compute`. Conventions shared by the metrics:
+
+* **Jerk** is the finite difference of the *applied* longitudinal accelerations divided by the
+  step, ``(a[k+1] - a[k]) / dt`` for rows ``k = 1 .. T-2`` (m/s^3). Row 0's acceleration is the
+  initial state's (0 in every scenario: nothing was applied yet), so the first applied
+  acceleration is not differenced against it; otherwise every policy would be charged the same
+  start-up "jerk" of IDM traffic setting off from cruise. An episode of fewer than two steps has
+  no jerk (NaN).
+* **Undefined is NaN**: a metric without data (no closing pair for TTC, no merge for
+  ``merge_time``, no opponent or estimate for ``style_error``, no timed decision for the latency)
+  is ``float("nan")``; aggregate it with NaN-aware functions (:mod:`merge_marl.aggregate`).
+* Booleans are Python ``bool``, agent ids ``str`` (``""`` for none), numbers ``float``
+  (``solver_failures`` an ``int``).
+
+:data:`METRIC_INFO` gives each metric's unit, which direction is better, and a description, for
+tables and the leaderboard. ``docs/metrics.md`` has the same definitions in prose.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from merge_marl import road
+from merge_marl.trajectory import Trajectory
+
+#: TTC values above this (s) are capped before averaging; so is ``min_ttc``.
+TTC_CAP = 10.0
+#: nuPlan-style comfort bounds: longitudinal acceleration (m/s^2) and |jerk| (m/s^3).
+COMFORT_A_MIN = -4.05
+COMFORT_A_MAX = 2.40
+COMFORT_JERK_MAX = 4.13
+
+NAN = float("nan")
+
+
+# ---------------------------------------------------------------------- jerk and comfort
+def jerk(traj: Trajectory) -> np.ndarray:
+    """``(T-2, N)`` longitudinal jerk (m/s^3): ``(a[k+1] - a[k]) / dt`` for ``k = 1..T-2`` (the
+    applied accelerations; see the module docstring). Empty when the episode has < 2 steps."""
+    applied = traj.a[1:]
+    if applied.shape[0] < 2:
+        return np.zeros((0, applied.shape[1]))
+    return np.diff(applied, axis=0) / traj.dt
+
+
+def _abs_jerk_stats(traj: Trajectory, cols: slice) -> tuple[float, float]:
+    j = np.abs(jerk(traj)[:, cols])
+    if j.size == 0:
+        return NAN, NAN
+    return float(j.mean()), float(j.max())
+
+
+def mean_jerk_mv(traj: Trajectory) -> float:
+    """Mean of |jerk| (m/s^3) over every MV and every jerk sample; NaN without samples."""
+    return _abs_jerk_stats(traj, slice(1, None))[0]
+
+
+def max_jerk_mv(traj: Trajectory) -> float:
+    """Max of |jerk| (m/s^3) over every MV and every jerk sample; NaN without samples."""
+    return _abs_jerk_stats(traj, slice(1, None))[1]
+
+
+def mean_jerk_av(traj: Trajectory) -> float:
+    """Mean of the AV's |jerk| (m/s^3) over the episode; NaN without samples."""
+    return _abs_jerk_stats(traj, slice(0, 1))[0]
+
+
+def max_jerk_av(traj: Trajectory) -> float:
+    """Max of the AV's |jerk| (m/s^3) over the episode; NaN without samples."""
+    return _abs_jerk_stats(traj, slice(0, 1))[1]
+
+
+def comfort_violations(traj: Trajectory) -> int:
+    """Number of (row, vehicle) samples outside the comfort bounds: acceleration outside
+    ``[COMFORT_A_MIN, COMFORT_A_MAX]`` (every row) plus ``|jerk| >= COMFORT_JERK_MAX``
+    (every jerk sample), AV and MVs alike."""
+    a_bad = int(np.count_nonzero((traj.a < COMFORT_A_MIN) | (traj.a > COMFORT_A_MAX)))
+    j_bad = int(np.count_nonzero(np.abs(jerk(traj)) >= COMFORT_JERK_MAX))
+    return a_bad + j_bad
+
+
+def comfortable(traj: Trajectory) -> bool:
+    """True iff the nuPlan-style bounds held throughout for the AV and every MV: longitudinal
+    acceleration in [-4.05, 2.40] m/s^2 and |jerk| < 4.13 m/s^3 (see :func:`comfort_violations`)."""
+    return comfort_violations(traj) == 0
+
+
+# ---------------------------------------------------------------------- speeds
+def terminal_speeds(traj: Trajectory) -> dict[str, float]:
+    """Speed (m/s) of every MV at episode end (last row), keyed by agent id."""
+    return {a: float(traj.v[-1, i]) for i, a in enumerate(traj.agents) if i > 0}
+
+
+def terminal_speed_tail(traj: Trajectory) -> float:
+    """Speed (m/s) at episode end of the rearmost MV (smallest ``s`` on the last row; ``mv_0``
+    in the presets, the paper's MV1); NaN without MVs."""
+    if len(traj.agents) < 2:
+        return NAN
+    tail = 1 + int(np.argmin(traj.s[-1, 1:]))
+    return float(traj.v[-1, tail])
+
+
+# ---------------------------------------------------------------------- events
+def collision(traj: Trajectory) -> bool:
+    """True iff the episode ended in a collision (aggregated as a collision rate)."""
+    return traj.events["collision"] >= 0
+
+
+def merged(traj: Trajectory) -> bool:
+    """True iff the AV merged (its lateral offset reached half a lane: it occupies the main
+    lane)."""
+    return traj.events["merged"] >= 0
+
+
+def merge_failed(traj: Trajectory) -> bool:
+    """True iff the AV reached the end of the convergence area without merging."""
+    return traj.events["merge_failed"] >= 0
+
+
+def merge_time(traj: Trajectory) -> float:
+    """Time (s) from the episode start to the merge, ``t[merge step]``; NaN if it never merged."""
+    k = traj.events["merged"]
+    return float(traj.t[k]) if k >= 0 else NAN
+
+
+def _merge_neighbours(traj: Trajectory) -> tuple[str, str]:
+    k = traj.events["merged"]
+    if k < 0:
+        return "", ""
+    s_av = traj.s[k, 0]
+    mv_s = traj.s[k, 1:]
+    mv_main = traj.in_main[k, 1:]
+    behind = np.flatnonzero(mv_main & (mv_s < s_av))
+    ahead = np.flatnonzero(mv_main & (mv_s >= s_av))
+    follower = traj.agents[1 + behind[np.argmax(mv_s[behind])]] if behind.size else ""
+    leader = traj.agents[1 + ahead[np.argmin(mv_s[ahead])]] if ahead.size else ""
+    return follower, leader
+
+
+def merged_ahead_of(traj: Trajectory) -> str:
+    """Agent id of the MV directly behind the AV in the main lane at the merge step (the MV the
+    AV merged ahead of); ``""`` if it did not merge or merged behind every MV (last)."""
+    return _merge_neighbours(traj)[0]
+
+
+def merged_behind(traj: Trajectory) -> str:
+    """Agent id of the MV directly ahead of the AV in the main lane at the merge step (an MV at
+    the AV's exact position counts as ahead); ``""`` if it did not merge or merged first."""
+    return _merge_neighbours(traj)[1]
+
+
+# ---------------------------------------------------------------------- time to collision
+def ttc_samples(traj: Trajectory) -> np.ndarray:
+    """Every defined TTC sample (s), uncapped: for every row and every pair of consecutive
+    vehicles in the main lane (the AV included from its merge on), ``gap / (v_follower -
+    v_leader)`` when the follower is closing in (``v_follower > v_leader``); ``gap`` is
+    bumper to bumper, ``s_leader - s_follower - VEHICLE_LENGTH``, floored at 0."""
+    s = np.where(traj.in_main, traj.s, -np.inf)
+    order = np.argsort(s, axis=1, kind="stable")
+    s_sorted = np.take_along_axis(s, order, axis=1)
+    v_sorted = np.take_along_axis(traj.v, order, axis=1)
+    main_sorted = np.take_along_axis(traj.in_main, order, axis=1)
+    pair = main_sorted[:, 1:] & main_sorted[:, :-1]
+    closing = v_sorted[:, :-1] - v_sorted[:, 1:]
+    ok = pair & (closing > 0.0)
+    gap = np.maximum(s_sorted[:, 1:][ok] - s_sorted[:, :-1][ok] - road.VEHICLE_LENGTH, 0.0)
+    return gap / closing[ok]
+
+
+def mean_ttc(traj: Trajectory) -> float:
+    """Mean TTC (s) over every defined sample of :func:`ttc_samples`, each capped at
+    ``TTC_CAP`` = 10 s first; NaN if no pair ever closed in."""
+    x = ttc_samples(traj)
+    return float(np.minimum(x, TTC_CAP).mean()) if x.size else NAN
+
+
+def min_ttc(traj: Trajectory) -> float:
+    """Smallest TTC sample (s), capped at 10 s like the mean; NaN if no pair ever closed in."""
+    x = ttc_samples(traj)
+    return float(min(x.min(), TTC_CAP)) if x.size else NAN
+
+
+# ---------------------------------------------------------------------- the AV's decisions
+def opponents(traj: Trajectory) -> list[str]:
+    """MV agent ids that were the AV's ``opponent`` in some decision record, first seen first."""
+    seen: dict[str, None] = {}
+    for rec in traj.decision_records():
+        opp = rec.get("opponent")
+        if opp is not None and opp != "":
+            seen.setdefault(_agent_id(opp), None)
+    return list(seen)
+
+
+def _agent_id(x: Any) -> str:
+    """Accept ``"mv_2"`` or an MV index ``2``."""
+    if isinstance(x, int | float) and not isinstance(x, bool):
+        return f"mv_{int(x)}"
+    return str(x)
+
+
+def final_estimates(traj: Trajectory) -> dict[str, float]:
+    """Each MV's last style estimate: for every MV, ``omega_hat`` of the latest decision record
+    that holds one for it."""
+    out: dict[str, float] = {}
+    for rec in reversed(traj.decision_records()):
+        for agent, value in (rec.get("omega_hat") or {}).items():
+            out.setdefault(_agent_id(agent), float(value))
+    return out
+
+
+def style_error(traj: Trajectory) -> float:
+    """Mean over the AV's opponents (:func:`opponents`) of ``|omega_hat - omega_true|``, with
+    ``omega_hat`` the final estimate (:func:`final_estimates`); opponents without an estimate or
+    a known true style are skipped. NaN if none remains (e.g. a policy that estimates nothing)."""
+    est = final_estimates(traj)
+    truth = traj.omega_by_agent
+    errs = [abs(est[a] - truth[a]) for a in opponents(traj)
+            if a in est and a in truth and np.isfinite(truth[a]) and np.isfinite(est[a])]
+    return float(np.mean(errs)) if errs else NAN
+
+
+def solver_failures(traj: Trajectory) -> int:
+    """Solver failures in the episode: the largest ``solver_failures`` (a cumulative count) in
+    the AV's decision records; 0 when the policy reports none."""
+    counts = [rec.get("solver_failures", 0) or 0 for rec in traj.decision_records()]
+    return int(max(counts, default=0))
+
+
+def decision_ms(traj: Trajectory) -> np.ndarray:
+    """The AV policy's ``act`` wall-clock times (ms), one per step (NaN-free)."""
+    x = traj.decision_ms
+    return x[np.isfinite(x)]
+
+
+def decision_ms_median(traj: Trajectory) -> float:
+    """Median of the AV's per-step ``act`` latency (ms); NaN without timings."""
+    x = decision_ms(traj)
+    return float(np.median(x)) if x.size else NAN
+
+
+def decision_ms_p95(traj: Trajectory) -> float:
+    """95th percentile (linear interpolation) of the AV's ``act`` latency (ms); NaN without
+    timings."""
+    x = decision_ms(traj)
+    return float(np.percentile(x, 95)) if x.size else NAN
+
+
+# ---------------------------------------------------------------------- everything
+METRIC_INFO: dict[str, dict[str, Any]] = {
+    "mean_jerk_mv": {"unit": "m/s^3", "better": "lower",
+                     "description": "mean |jerk| over all MVs and steps"},
+    "max_jerk_mv": {"unit": "m/s^3", "better": "lower",
+                    "description": "max |jerk| over all MVs and steps"},
+    "mean_jerk_av": {"unit": "m/s^3", "better": "lower", "description": "mean |jerk| of the AV"},
+    "max_jerk_av": {"unit": "m/s^3", "better": "lower", "description": "max |jerk| of the AV"},
+    "terminal_speed_tail": {"unit": "m/s", "better": "higher",
+                            "description": "speed of the rearmost MV at episode end"},
+    "collision": {"unit": "bool", "better": "lower",
+                  "description": "the episode ended in a collision"},
+    "mean_ttc": {"unit": "s", "better": "higher",
+                 "description": "mean time-to-collision of closing main-lane pairs, capped 10 s"},
+    "min_ttc": {"unit": "s", "better": "higher",
+                "description": "smallest time-to-collision, capped 10 s"},
+    "merged": {"unit": "bool", "better": "higher", "description": "the AV merged"},
+    "merge_time": {"unit": "s", "better": "lower", "description": "time of the merge"},
+    "merged_ahead_of": {"unit": "agent", "better": None,
+                        "description": "MV directly behind the AV when it merged"},
+    "merged_behind": {"unit": "agent", "better": None,
+                      "description": "MV directly ahead of the AV when it merged"},
+    "merge_failed": {"unit": "bool", "better": "lower",
+                     "description": "the AV ran out of convergence area"},
+    "style_error": {"unit": "1", "better": "lower",
+                    "description": "mean |omega_hat - omega| over the AV's opponents at the end"},
+    "comfortable": {"unit": "bool", "better": "higher",
+                    "description": "accel in [-4.05, 2.40] m/s^2 and |jerk| < 4.13 m/s^3 "
+                                   "throughout, every vehicle"},
+    "comfort_violations": {"unit": "count", "better": "lower",
+                           "description": "(step, vehicle) samples outside the comfort bounds"},
+    "solver_failures": {"unit": "count", "better": "lower",
+                        "description": "the AV policy's solver failures"},
+    "decision_ms_median": {"unit": "ms", "better": "lower",
+                           "description": "median wall time of the AV policy's act()"},
+    "decision_ms_p95": {"unit": "ms", "better": "lower",
+                        "description": "95th percentile wall time of the AV policy's act()"},
+    "steps": {"unit": "steps", "better": None, "description": "env steps in the episode"},
+}
+
+#: Metrics that are wall-clock timings (excluded from reproducibility comparisons).
+TIMING_METRICS = ("decision_ms_median", "decision_ms_p95")
+
+
+def metric_info(name: str) -> dict[str, Any]:
+    """:data:`METRIC_INFO` entry of ``name``, including the per-MV ``terminal_speed_<agent>``."""
+    if name in METRIC_INFO:
+        return METRIC_INFO[name]
+    if name.startswith("terminal_speed_"):
+        agent = name.removeprefix("terminal_speed_")
+        return {"unit": "m/s", "better": "higher",
+                "description": f"speed of {agent} at episode end"}
+    if name == "collision_rate":
+        return {"unit": "fraction", "better": "lower",
+                "description": "fraction of episodes ending in a collision"}
+    raise KeyError(f"unknown metric {name!r}")
+
+
+def compute(traj: Trajectory) -> dict[str, float | bool | str | int]:
+    """Every metric of the suite for one episode (keys: :data:`METRIC_INFO` plus
+    ``terminal_speed_<agent>`` for every MV)."""
+    ahead_of, behind = _merge_neighbours(traj)
+    violations = comfort_violations(traj)
+    out: dict[str, Any] = {
+        "mean_jerk_mv": mean_jerk_mv(traj),
+        "max_jerk_mv": max_jerk_mv(traj),
+        "mean_jerk_av": mean_jerk_av(traj),
+        "max_jerk_av": max_jerk_av(traj),
+        "terminal_speed_tail": terminal_speed_tail(traj),
+        **{f"terminal_speed_{a}": v for a, v in terminal_speeds(traj).items()},
+        "collision": collision(traj),
+        "mean_ttc": mean_ttc(traj),
+        "min_ttc": min_ttc(traj),
+        "merged": merged(traj),
+        "merge_time": merge_time(traj),
+        "merged_ahead_of": ahead_of,
+        "merged_behind": behind,
+        "merge_failed": merge_failed(traj),
+        "style_error": style_error(traj),
+        "comfortable": violations == 0,
+        "comfort_violations": violations,
+        "solver_failures": solver_failures(traj),
+        "decision_ms_median": decision_ms_median(traj),
+        "decision_ms_p95": decision_ms_p95(traj),
+        "steps": traj.n_steps,
+    }
+    return out
+
+
+def is_nan(x: Any) -> bool:
+    """True for a float NaN (metric undefined)."""
+    return isinstance(x, float) and math.isnan(x)

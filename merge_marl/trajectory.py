@@ -1,0 +1,353 @@
+"""The recorded episode: per-step arrays, events, the AV's decision records, and their file format.
+
+Row ``k`` of every per-step array is the state after ``k`` env steps: row 0 is the initial state
+(the scenario's Table II values, exactly), the last row the state the episode ended in. So an
+episode of ``n`` steps has ``T = n + 1`` rows and ``t = k * dt``.
+
+Arrays (``N = len(agents)``, ``av_0`` first, then ``mv_0 .. mv_{n-1}``):
+
+* ``t`` ``(T,)`` s; ``s`` ``(T, N)`` m (longitudinal position, merge point at 0); ``v`` ``(T, N)``
+  m/s; ``a`` ``(T, N)`` m/s^2, the acceleration applied in the step that led to row ``k`` (row 0:
+  the initial state's, 0 in every scenario); ``y`` ``(T,)`` m, the AV's lateral offset;
+  ``in_main`` ``(T, N)`` bool, lane occupancy (the vehicle occupies the main lane: MVs always, the
+  AV from its merge on).
+* ``decisions`` ``(T,)`` str: the AV policy's ``last_decision`` after it acted on row ``k``'s
+  observation, JSON-encoded (``""``: the policy offers none, and always on the last row, where
+  nobody acts); :meth:`Trajectory.decision_records` decodes them.
+* ``decision_ms`` ``(T,)`` float: wall-clock time of the AV policy's ``act`` on row ``k``'s
+  observation, in ms (NaN on the last row). Timing is not physics: equality (``==``) ignores it.
+
+Events (``events``): step index (row) of ``"collision"``, ``"merged"`` and ``"merge_failed"``,
+``-1`` when it did not happen; ``crashed`` lists the agents involved in a collision.
+
+Decision records (what planners put in ``last_decision``; every key optional, others kept):
+``opponent`` (agent id of the MV the AV plays against, or None), ``p``/``q`` (the ESS or
+equilibrium ``p*``, ``q*``), ``ess`` (the ESS corner, e.g. ``"(0, 1)"``, or ``"none"``),
+``decision`` (``"merge"``/``"yield"``), ``omega_hat`` (``{mv agent: estimate}``),
+``omega_bounds`` (``{mv agent: [lower, upper]}``), ``priority`` (agent ids in queue order, first
+to arrive first) and ``solver_failures`` (the policy's *cumulative* count in the episode).
+NumPy scalars and arrays are converted to JSON numbers and lists.
+
+File format (:meth:`Trajectory.save`): one uncompressed ``.npz`` (NumPy's zip of ``.npy``
+arrays, readable with ``numpy.load(path)`` and no pickle): every array above under its own name,
+``decisions`` as a unicode array, ``omega_true``/``headway`` per MV, and ``meta.json``, a JSON
+string with ``agents``, ``events``, ``crashed``, ``scenario``, ``seed``, ``dt``,
+``conv_length``, ``av_policy``, ``mv_policy``, ``extra`` and ``format_version``. Floats are
+stored in binary, so ``Trajectory.load(traj.save(p)) == traj`` exactly.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from merge_marl import road
+
+FORMAT_VERSION = 1
+EVENT_NAMES = ("collision", "merged", "merge_failed")
+_ARRAYS = ("t", "s", "v", "a", "y", "in_main", "omega_true", "headway")
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, np.generic | np.ndarray):
+        return x.tolist()
+    if isinstance(x, set | tuple):
+        return list(x)
+    raise TypeError(f"decision record value {x!r} of type {type(x).__name__} is not "
+                    "JSON-serialisable")
+
+
+def step_times(n_rows: int, dt: float = road.TS) -> np.ndarray:
+    """``t = k * dt`` for ``k = 0 .. n_rows-1`` (s), rounded to 1e-12 s so ``t[122] == 12.2``."""
+    return np.round(np.arange(n_rows) * dt, 12)
+
+
+def encode_decision(decision: dict | None) -> str:
+    """JSON text of one decision record (``""`` for none or an empty dict)."""
+    if not decision:
+        return ""
+    return json.dumps(decision, default=_json_default, separators=(",", ":"))
+
+
+@dataclass(eq=False)
+class Trajectory:
+    """One recorded episode (see the module docstring for every field and its unit).
+
+    Built by :class:`Recorder` (and :func:`merge_marl.run_episode`), or by hand: only ``agents``,
+    ``t``, ``s``, ``v``, ``a`` and ``y`` are required; ``in_main`` defaults to the occupancy
+    implied by ``events["merged"]``, ``decisions`` to none, ``decision_ms`` to NaN.
+    """
+
+    agents: list[str]
+    t: np.ndarray
+    s: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    y: np.ndarray
+    in_main: np.ndarray | None = None
+    events: dict[str, int] = field(default_factory=dict)
+    crashed: list[str] = field(default_factory=list)
+    decisions: np.ndarray | list[str] | None = None
+    decision_ms: np.ndarray | None = None
+    scenario: str = ""
+    seed: int | None = None
+    omega_true: np.ndarray | None = None
+    headway: np.ndarray | None = None
+    conv_length: float = road.CONV_LENGTH
+    dt: float = road.TS
+    av_policy: str = ""
+    mv_policy: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.agents = [str(a) for a in self.agents]
+        if not self.agents or self.agents[0] != "av_0":
+            raise ValueError(f"agents must start with 'av_0', got {self.agents}")
+        n = len(self.agents)
+        self.t = np.asarray(self.t, dtype=float)
+        T = self.t.shape[0]
+        if self.t.shape != (T,) or T < 1:
+            raise ValueError(f"t must be a non-empty 1-D array, got shape {self.t.shape}")
+        for name in ("s", "v", "a"):
+            arr = np.asarray(getattr(self, name), dtype=float)
+            if arr.shape != (T, n):
+                raise ValueError(f"{name} must have shape (T, N) = {(T, n)}, got {arr.shape}")
+            setattr(self, name, arr)
+        self.y = np.asarray(self.y, dtype=float)
+        if self.y.shape != (T,):
+            raise ValueError(f"y must have shape (T,) = {(T,)}, got {self.y.shape}")
+        unknown = sorted(set(self.events) - set(EVENT_NAMES))
+        if unknown:
+            raise ValueError(f"unknown event(s) {unknown}; valid: {list(EVENT_NAMES)}")
+        self.events = {e: int(self.events.get(e, -1)) for e in EVENT_NAMES}
+        for e, k in self.events.items():
+            if not -1 <= k < T:
+                raise ValueError(f"event {e!r} at step {k} is outside the episode (T = {T})")
+        if self.in_main is None:
+            in_main = np.ones((T, n), dtype=bool)
+            m = self.events["merged"]
+            in_main[:, 0] = False
+            if m >= 0:
+                in_main[m:, 0] = True
+            self.in_main = in_main
+        self.in_main = np.asarray(self.in_main, dtype=bool)
+        if self.in_main.shape != (T, n):
+            raise ValueError(f"in_main must have shape {(T, n)}, got {self.in_main.shape}")
+        if self.decisions is None:
+            self.decisions = np.full(T, "", dtype="<U1")
+        self.decisions = np.asarray(self.decisions, dtype=str)
+        if self.decisions.shape != (T,):
+            raise ValueError(f"decisions must have shape (T,) = {(T,)}, "
+                             f"got {self.decisions.shape}")
+        if self.decision_ms is None:
+            self.decision_ms = np.full(T, np.nan)
+        self.decision_ms = np.asarray(self.decision_ms, dtype=float)
+        if self.decision_ms.shape != (T,):
+            raise ValueError(f"decision_ms must have shape (T,) = {(T,)}, "
+                             f"got {self.decision_ms.shape}")
+        n_mv = n - 1
+        for name in ("omega_true", "headway"):
+            val = getattr(self, name)
+            arr = np.full(n_mv, np.nan) if val is None else np.asarray(val, dtype=float)
+            if arr.shape != (n_mv,):
+                raise ValueError(f"{name} must hold one value per MV ({n_mv}), got {arr.shape}")
+            setattr(self, name, arr)
+        self.crashed = [str(a) for a in self.crashed]
+        self.seed = None if self.seed is None else int(self.seed)
+        self.conv_length = float(self.conv_length)
+        self.dt = float(self.dt)
+        self._records: list[dict] | None = None
+
+    # ------------------------------------------------------------------ views
+    @property
+    def n_steps(self) -> int:
+        """Env steps taken (rows - 1)."""
+        return self.t.shape[0] - 1
+
+    @property
+    def mv_agents(self) -> list[str]:
+        return self.agents[1:]
+
+    def index(self, agent: str) -> int:
+        """Column of ``agent`` in the ``(T, N)`` arrays."""
+        try:
+            return self.agents.index(agent)
+        except ValueError:
+            raise KeyError(f"unknown agent {agent!r}; agents: {self.agents}") from None
+
+    def event_step(self, name: str) -> int | None:
+        """Row at which event ``name`` happened, or None."""
+        k = self.events[name]
+        return None if k < 0 else k
+
+    @property
+    def omega_by_agent(self) -> dict[str, float]:
+        """True driving style per MV agent."""
+        return {a: float(w) for a, w in zip(self.mv_agents, self.omega_true, strict=True)}
+
+    def decision_records(self) -> list[dict]:
+        """The decoded decision record of every row (``{}`` where there is none)."""
+        if self._records is None:
+            cache: dict[str, dict] = {}
+            out = []
+            for text in self.decisions.tolist():
+                if text not in cache:
+                    cache[text] = json.loads(text) if text else {}
+                out.append(cache[text])
+            self._records = out
+        return self._records
+
+    def to_frame(self):
+        """Tidy ``pandas.DataFrame``, one row per (step, agent): ``step``, ``t`` (s), ``agent``,
+        ``s`` (m), ``v`` (m/s), ``a`` (m/s^2), ``y`` (m, lateral offset from the vehicle's own
+        lane centre: the AV's ``y``, 0 for MVs), ``in_main`` (bool). Scenario metadata goes to
+        ``frame.attrs``."""
+        import pandas as pd
+
+        T, n = self.s.shape
+        y = np.zeros((T, n))
+        y[:, 0] = self.y
+        frame = pd.DataFrame({
+            "step": np.repeat(np.arange(T), n),
+            "t": np.repeat(self.t, n),
+            "agent": pd.Categorical(np.tile(self.agents, T), categories=self.agents),
+            "s": self.s.reshape(-1),
+            "v": self.v.reshape(-1),
+            "a": self.a.reshape(-1),
+            "y": y.reshape(-1),
+            "in_main": self.in_main.reshape(-1),
+        })
+        frame.attrs.update(scenario=self.scenario, seed=self.seed, av_policy=self.av_policy,
+                           mv_policy=self.mv_policy, events=dict(self.events))
+        return frame
+
+    # ------------------------------------------------------------------ equality
+    def equals(self, other: object, *, timing: bool = False) -> bool:
+        """Same physics, events, decisions and metadata; ``timing=True`` compares latency too."""
+        if not isinstance(other, Trajectory):
+            return False
+        if self._meta() != other._meta():
+            return False
+        names = [*_ARRAYS, "decisions"] + (["decision_ms"] if timing else [])
+        for name in names:
+            x, y = getattr(self, name), getattr(other, name)
+            if x.shape != y.shape or x.dtype.kind != y.dtype.kind:
+                return False
+            if x.dtype.kind == "f":
+                if not np.array_equal(x, y, equal_nan=True):
+                    return False
+            elif not np.array_equal(x, y):
+                return False
+        return True
+
+    def __eq__(self, other: object) -> bool:
+        """Physics equality: everything except the wall-clock ``decision_ms``."""
+        if not isinstance(other, Trajectory):
+            return NotImplemented
+        return self.equals(other)
+
+    __hash__ = None  # type: ignore[assignment]  # mutable arrays
+
+    # ------------------------------------------------------------------ files
+    def _meta(self) -> dict[str, Any]:
+        return {"format_version": FORMAT_VERSION, "agents": list(self.agents),
+                "events": dict(self.events), "crashed": list(self.crashed),
+                "scenario": self.scenario, "seed": self.seed, "dt": self.dt,
+                "conv_length": self.conv_length, "av_policy": self.av_policy,
+                "mv_policy": self.mv_policy, "extra": self.extra}
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the ``.npz`` file (``.npz`` is appended when missing) atomically; return its
+        path."""
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_name(path.name + ".npz")
+        arrays = {name: getattr(self, name) for name in (*_ARRAYS, "decision_ms")}
+        arrays["decisions"] = self.decisions
+        arrays["meta.json"] = np.array(json.dumps(self._meta(), default=_json_default))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp", dir=path.parent)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, **arrays)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Trajectory:
+        """Read a file written by :meth:`save`."""
+        with np.load(Path(path), allow_pickle=False) as data:
+            meta = json.loads(str(data["meta.json"]))
+            if meta.get("format_version") != FORMAT_VERSION:
+                raise ValueError(f"{path}: unsupported trajectory format version "
+                                 f"{meta.get('format_version')!r} (expected {FORMAT_VERSION})")
+            arrays = {name: data[name] for name in (*_ARRAYS, "decision_ms", "decisions")}
+        meta.pop("format_version")
+        return cls(**meta, **arrays)
+
+
+class Recorder:
+    """Fills a :class:`Trajectory` from row 0 of a running env's :class:`~merge_marl.world.World`.
+
+    Call :meth:`record_state` after ``reset`` and after every ``step``, :meth:`record_decision`
+    each step between them (after the AV acted), then :meth:`finish`. Buffers are preallocated
+    for ``max_steps`` steps, so recording a step is a handful of row copies.
+    """
+
+    def __init__(self, agents: list[str], max_steps: int) -> None:
+        self.agents = list(agents)
+        n, rows = len(self.agents), max_steps + 1
+        self._s = np.empty((rows, n))
+        self._v = np.empty((rows, n))
+        self._a = np.empty((rows, n))
+        self._y = np.empty(rows)
+        self._merged = np.zeros(rows, dtype=bool)
+        self._ms = np.full(rows, np.nan)
+        self._decisions: list[str] = []
+        self._k = 0
+
+    def record_state(self, world) -> None:
+        """Append the current state of ``world`` row 0."""
+        k, n = self._k, len(self.agents)
+        if k >= self._s.shape[0]:
+            raise RuntimeError("the recorder is full: more steps than max_steps")
+        self._s[k] = world.s[0, :n]
+        self._v[k] = world.v[0, :n]
+        self._a[k] = world.a[0, :n]
+        self._y[k] = world.y[0]
+        self._merged[k] = world.merged[0]
+        self._k = k + 1
+
+    def record_decision(self, decision: dict | None, seconds: float) -> None:
+        """The AV's decision record for the latest state and the wall time its ``act`` took."""
+        text = encode_decision(decision)
+        self._decisions.append(text)
+        self._ms[self._k - 1] = seconds * 1e3
+
+    def finish(self, world, **meta: Any) -> Trajectory:
+        """The trajectory of the rows recorded so far; events come from ``world``'s flags."""
+        k, n = self._k, len(self.agents)
+        last = k - 1
+        in_main = np.ones((k, n), dtype=bool)
+        in_main[:, 0] = self._merged[:k]
+        events = {
+            "collision": last if bool(world.collided[0]) else -1,
+            "merged": int(world.merge_step[0]),
+            "merge_failed": last if bool(world.merge_failed[0]) else -1,
+        }
+        crashed = [a for i, a in enumerate(self.agents) if world.crashed[0, i]]
+        decisions = self._decisions + [""] * (k - len(self._decisions))
+        return Trajectory(agents=self.agents, t=step_times(k), s=self._s[:k].copy(),
+                          v=self._v[:k].copy(), a=self._a[:k].copy(), y=self._y[:k].copy(),
+                          in_main=in_main, events=events, crashed=crashed,
+                          decisions=np.array(decisions, dtype=str),
+                          decision_ms=self._ms[:k].copy(), dt=road.TS, **meta)
