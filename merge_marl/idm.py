@@ -17,7 +17,11 @@ is the one immediately behind the AV in arrival order). It then decides each ste
 * ``rule="gap"``: plain gap acceptance, Yield iff the AV is ahead by at least ``s0 + v T``
   (bumper to bumper).
 
-Yield: the AV's projected position becomes a virtual leader, ``a = min(IDM(real), IDM(AV))``.
+Yield: the AV's projected position becomes a virtual leader, ``a = min(IDM(real), ACC(AV))``,
+where ACC is IDM blended with the constant-acceleration heuristic (Treiber & Kesting's ACC model):
+the AV is still on the ramp, so a yielding driver opens the gap progressively instead of braking
+as if a car had materialised in front of it (plain IDM brakes at -6 m/s^2 for a projected gap of a
+few metres at equal speeds).
 Accelerate: the MV ignores the AV and closes up, IDM to its real leader with the desired speed
 raised by ``boost_speed`` (the documented boost; keeping IDM's interaction term keeps it
 collision-free with its real leader), capped at ``a_max``.
@@ -37,6 +41,8 @@ from merge_marl.observation import MV_INDEX as F
 #: Floor on the gap (m) in IDM's interaction term; a smaller or negative gap brakes fully.
 MIN_GAP = 0.1
 DECISION_RULES = ("game", "gap")
+#: The ACC model's coolness factor c (Treiber & Kesting, Traffic Flow Dynamics, sec. 11.3.7).
+ACC_COOLNESS = 0.99
 
 
 @dataclass(frozen=True)
@@ -97,6 +103,24 @@ def _idm(ops, v, gap, dv, has_leader, T, p: IDMParams, v0: float):
     return p.a_max * (1.0 - _ipow(v / v0, p.delta) - interaction)
 
 
+def _acc_blend(ops, a_idm, v, v_lead, a_lead, gap, p: IDMParams):
+    """Treiber & Kesting's ACC model: IDM blended with the constant-acceleration heuristic
+    (CAH), which keeps IDM from over-braking when a vehicle appears in a small gap at a
+    similar speed (a cut-in). ``tanh`` is replaced by the algebraic sigmoid ``x / sqrt(1 + x^2)``
+    (same shape; exact arithmetic keeps the scalar and array paths bit-identical)."""
+    a_l = ops.minimum(a_lead, p.a_max)
+    g = ops.maximum(gap, MIN_GAP)
+    dv = v - v_lead
+    braking_leader = v_lead * dv <= -2.0 * g * a_l
+    denom = ops.maximum(v_lead * v_lead - 2.0 * g * a_l, 1e-9)
+    closing = ops.maximum(dv, 0.0)
+    a_cah = ops.where(braking_leader, v * v * a_l / denom, a_l - closing * closing / (2.0 * g))
+    x = (a_idm - a_cah) / p.b
+    blended = (1.0 - ACC_COOLNESS) * a_idm + ACC_COOLNESS * (
+        a_cah + p.b * x / ops.sqrt(1.0 + x * x))
+    return ops.where(a_idm >= a_cah, a_idm, blended)
+
+
 def idm_acceleration(v, gap, dv, T, p: IDMParams = IDMParams(), v0: float | None = None):
     """IDM acceleration (m/s^2) for arrays; ``gap = inf`` means no leader (free road)."""
     gap = np.asarray(gap, dtype=float)
@@ -148,7 +172,9 @@ def _mv_step(ops, o, headway, omega, p: IDMParams, rule: str):
         yielding = _mv_yields(ops, d_av, va, d_mv, vm, omega)
     else:
         yielding = av_gap >= p.s0 + v * headway
-    a_yield = ops.minimum(a_real, _idm(ops, v, av_gap, v - av_v, True, headway, p, p.v0))
+    a_virtual = _idm(ops, v, av_gap, v - av_v, True, headway, p, p.v0)
+    a_virtual = _acc_blend(ops, a_virtual, v, av_v, o[F["av_a"]], av_gap, p)
+    a_yield = ops.minimum(a_real, a_virtual)
     a_accel = ops.minimum(_idm(ops, v, gap, dv, has_leader, headway, p, p.v0 + p.boost_speed),
                           p.a_max)
     accel = ops.where(reactive, ops.where(yielding, a_yield, a_accel), a_real)
