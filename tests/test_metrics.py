@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers import DT, make_traj
+from traj_builders import DT, make_traj
 
 from merge_marl import metrics
 from merge_marl.metrics import METRIC_INFO, compute

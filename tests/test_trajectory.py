@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from helpers import make_traj
+from traj_builders import make_traj
 
 import merge_marl
 from merge_marl.trajectory import Trajectory, encode_decision
