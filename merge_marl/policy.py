@@ -40,6 +40,10 @@ class UnknownPolicyError(ValueError):
     """A policy name that no registration provides."""
 
 
+class PolicyLoadError(ImportError):
+    """A registered policy whose module or factory cannot be imported."""
+
+
 _runtime: dict[str, Callable[..., Policy]] = {}
 
 
@@ -76,7 +80,11 @@ def get_factory(name: str) -> Callable[..., Policy]:
         raise UnknownPolicyError(f"unknown policy {name!r}; registered policies: {sorted(reg)}")
     target = reg[name]
     if isinstance(target, metadata.EntryPoint):
-        return target.load()
+        try:
+            return target.load()
+        except Exception as exc:  # a broken plug-in must say which one it is
+            raise PolicyLoadError(f"policy {name!r} (entry point {target.value!r}) failed to "
+                                  f"load: {type(exc).__name__}: {exc}") from exc
     return target
 
 
