@@ -57,7 +57,7 @@ from merge_marl.merge_env import (
     W_PROGRESS,
     MergeParallelEnv,
 )
-from merge_marl.observation import AV_OBS_DIM, av_observations, mv_observations
+from merge_marl.observation import AV_OBS_DIM, MV_INDEX, MV_OBS_DIM, av_observations
 from merge_marl.policy import Policy, get_factory
 from merge_marl.scenario import AnyScenario, ScenarioInstance, get_scenario
 from merge_marl.world import World
@@ -140,30 +140,65 @@ def av_env(scenario: str | AnyScenario | dict = "S1", mv_policy: str = "idm",
     return MergeAVEnv(scenario, mv_policy=mv_policy, **kwargs)
 
 
-@dataclasses.dataclass
+#: The MV observation fields the reactive IDM reads (the rest are never delayed or copied;
+#: tests check that ``mv_acceleration`` ignores every other field).
+PERCEIVED_MV = ("s", "v", "leader_present", "leader_s", "leader_v")
+PERCEIVED_AV = ("av_s", "av_v", "av_a", "av_signal")
+_MV_ROWS = [MV_INDEX[f] for f in PERCEIVED_MV]
+_AV_ROWS = [MV_INDEX[f] for f in PERCEIVED_AV]
+
+
+def perceive(world: World) -> tuple[np.ndarray, np.ndarray]:
+    """What every MV perceives now, as float32 like a policy's observation, fields first:
+    ``(len(PERCEIVED_MV), B, N - 1)`` per MV and ``(len(PERCEIVED_AV), B)`` about the AV.
+
+    Equals the corresponding entries of :func:`merge_marl.observation.mv_observations` (cast
+    to float32); built without the other fields and without strided writes, because this is
+    the vector env's hot path.
+    """
+    B, N = world.s.shape
+    per_mv = np.empty((len(PERCEIVED_MV), B, N - 1), dtype=np.float32)
+    per_mv[0] = world.s[:, 1:]
+    per_mv[1] = world.v[:, 1:]
+    leader = world.leader[:, 1:]
+    present = leader >= 0
+    flat = np.maximum(leader, 0) + (np.arange(B) * N)[:, None]
+    per_mv[2] = present
+    np.multiply(world.s.ravel().take(flat), present, out=per_mv[3], casting="same_kind")
+    np.multiply(world.v.ravel().take(flat), present, out=per_mv[4], casting="same_kind")
+    per_av = np.empty((len(PERCEIVED_AV), B), dtype=np.float32)
+    per_av[0] = world.s[:, 0]
+    per_av[1] = world.v[:, 0]
+    per_av[2] = world.a[:, 0]
+    per_av[3] = ~world.merged
+    return per_mv, per_av
+
+
 class _DelayRing:
     """Batched reaction delay: ``push(x)`` returns, per sub-env, what was pushed ``steps`` pushes
     ago, or the first value pushed since that sub-env's reset while fewer exist (the semantics
-    of :class:`merge_marl.idm.DelayLine`). Resetting a row fills its whole history with the
-    first value, which gives exactly that."""
+    of :class:`merge_marl.idm.DelayLine`). Resetting a row fills its whole history with its
+    first value, which gives exactly that. Values are tuples of arrays whose axis 1 is the
+    batch."""
 
-    steps: int
-    buf: list[np.ndarray] = dataclasses.field(default_factory=list)
-    head: int = 0
-
-    def fill(self, x: np.ndarray) -> None:
-        self.buf = [x.copy() for _ in range(self.steps + 1)]
+    def __init__(self, steps: int) -> None:
+        self.steps = steps
+        self.buf: list[tuple[np.ndarray, ...]] = []
         self.head = 0
 
-    def fill_rows(self, rows: np.ndarray, x_rows: np.ndarray) -> None:
-        for b in self.buf:
-            b[rows] = x_rows
+    def fill(self, x: tuple[np.ndarray, ...]) -> None:
+        self.buf = [tuple(m.copy() for m in x) for _ in range(self.steps + 1)]
+        self.head = 0
 
-    def push(self, x: np.ndarray) -> np.ndarray:
-        # slot head holds the value pushed `steps` pushes ago; it is replaced by x afterwards
-        n = self.steps + 1
+    def fill_rows(self, rows: np.ndarray, x: tuple[np.ndarray, ...]) -> None:
+        for slot in self.buf:
+            for dst, src in zip(slot, x, strict=True):
+                dst[:, rows] = src[:, rows]
+
+    def push(self, x: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+        # the slot after head holds the value pushed `steps` pushes ago
         self.buf[self.head] = x
-        self.head = (self.head + 1) % n
+        self.head = (self.head + 1) % (self.steps + 1)
         return self.buf[self.head]
 
 
@@ -246,7 +281,9 @@ class MergeVectorEnv(VectorEnv):
         self._headway, self._omega, self._horizon = self._per_env(insts)
         self._clipped = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
-        self._mv_obs = mv_observations(self.world).astype(np.float32)
+        # fields-first float64 MV observations handed to mv_acceleration (contiguous columns)
+        self._perceived = np.zeros((MV_OBS_DIM, self.num_envs, self.n_slots - 1))
+        self._mv_obs = perceive(self.world)
         self._delay.fill(self._mv_obs)
         obs = av_observations(self.world).astype(np.float32)
         return obs, self._infos()
@@ -288,10 +325,13 @@ class MergeVectorEnv(VectorEnv):
         act, clipped = self._validated(actions)
         w = self.world
         # MVs act on what they perceived reaction_delay ago (float32 obs, as a policy sees it)
-        perceived = self._delay.push(self._mv_obs)
+        per_mv, per_av = self._delay.push(self._mv_obs)
+        obs64 = self._perceived
+        obs64[_MV_ROWS] = per_mv
+        obs64[_AV_ROWS] = per_av[:, :, None]
         with np.errstate(all="ignore"):  # padded slots hold far-away dummies
-            mv_acc, _, _ = mv_acceleration(perceived, self._headway, self._omega,
-                                           self._idm_params, self._rule)
+            mv_acc, _, _ = mv_acceleration(obs64.transpose(1, 2, 0), self._headway,
+                                           self._omega, self._idm_params, self._rule)
         accel = np.empty((self.num_envs, self.n_slots))
         accel[:, 0] = act[:, 0]
         accel[:, 1:] = mv_acc.astype(np.float32)  # the policy's float32 action
@@ -316,9 +356,9 @@ class MergeVectorEnv(VectorEnv):
             terminated[rows] = False
             truncated[rows] = False
         self._autoreset = terminated | truncated
-        self._mv_obs = mv_observations(w).astype(np.float32)
+        self._mv_obs = perceive(w)
         if rows.size:
-            self._delay.fill_rows(rows, self._mv_obs[rows])
+            self._delay.fill_rows(rows, self._mv_obs)
         obs = av_observations(w).astype(np.float32)
         return obs, reward, terminated, truncated, self._infos()
 

@@ -12,8 +12,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 import merge_marl
-from merge_marl.gym_env import av_env, vector_env
+from merge_marl.gym_env import PERCEIVED_AV, PERCEIVED_MV, av_env, perceive, vector_env
+from merge_marl.idm import IDMParams, mv_acceleration
+from merge_marl.observation import MV_INDEX, mv_observations
 from merge_marl.policy import UnknownPolicyError
+from merge_marl.scenario import omega_from_headway
 
 
 def _actions(rng: np.random.Generator, n: int, lateral: bool = True) -> np.ndarray:
@@ -87,6 +90,35 @@ def test_vector_64_equals_64_single_runs_across_autoresets():
 def test_merge_failure_matches():
     counts = _run_both("S2", 2, seed=1, steps=400, until_first_end=True, lateral=False)
     assert counts["merge_failed"] >= 1
+
+
+def test_perceive_matches_mv_observations_and_covers_what_idm_reads():
+    """The vector env delays only PERCEIVED_* fields: they must equal mv_observations', and
+    mv_acceleration must not read any other field (NaN there changes nothing)."""
+    env = vector_env(16, "random")
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    rows_mv = [MV_INDEX[f] for f in PERCEIVED_MV]
+    rows_av = [MV_INDEX[f] for f in PERCEIVED_AV]
+    collected = []
+    for _ in range(120):
+        env.step(_actions(rng, 16))
+        full = mv_observations(env.world).astype(np.float32)
+        per_mv, per_av = perceive(env.world)
+        np.testing.assert_array_equal(per_mv, np.moveaxis(full[..., rows_mv], -1, 0))
+        np.testing.assert_array_equal(per_av, full[:, 0, rows_av].T)
+        collected.append(full[env.world.active[:, 1:]])
+    obs = np.concatenate(collected).astype(np.float64)
+    blind = np.full_like(obs, np.nan)
+    blind[:, rows_mv + rows_av] = obs[:, rows_mv + rows_av]
+    headway = rng.uniform(0.5, 3.0, len(obs))
+    omega = omega_from_headway(headway)
+    for rule in ("game", "gap"):
+        ref = mv_acceleration(obs, headway, omega, IDMParams(), rule)
+        got = mv_acceleration(blind, headway, omega, IDMParams(), rule)
+        for r, g in zip(ref, got, strict=True):
+            np.testing.assert_array_equal(r, g)
+    assert ref[1].any()  # some MVs were challenged by the AV: the reactive branch ran
 
 
 def test_gap_rule_mv_kwargs_match():
