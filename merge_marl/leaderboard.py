@@ -242,7 +242,7 @@ def render_markdown(doc: Mapping[str, Any], columns: Sequence[Column] = TABLE_II
         paired = [d for d in doc["paired_differences"] if d["scenario"] == sc]
         if paired:
             ref = paired[0]["reference"]
-            lines += ["", f"Paired differences versus **{ref}** (policy − {ref} on the same "
+            lines += ["", f"Paired differences versus **{ref}** (policy - {ref} on the same "
                       "seeds; mean [95% CI]):", "",
                       "| Policy | " + " | ".join(c.label for c in columns) + " | Pairs |",
                       "|---|" + "---|" * (len(columns) + 1)]
@@ -310,8 +310,8 @@ def episode_figures(policies: Sequence[str], scenarios: Sequence[str], seed: int
                     mv_policy: str = "idm") -> tuple[list[Path], list[str]]:
     """Re-run ``seed`` (deterministic) for each policy x scenario and draw its episode figure
     (:func:`merge_marl.plotting.episode_figure`). Returns the paths and the failures' messages."""
-    from merge_marl.episode import run_episode
     from merge_marl.plotting import episode_figure
+    from merge_marl.runner import episode_for
 
     out_dir.mkdir(parents=True, exist_ok=True)
     paths, failures = [], []
@@ -319,7 +319,7 @@ def episode_figures(policies: Sequence[str], scenarios: Sequence[str], seed: int
         for sc in scenarios:
             name = f"episode_{p}_{Path(sc).stem}_seed{seed}.png"
             try:
-                ep = run_episode(sc, p, seed, mv_policy=mv_policy, **dict(overrides or {}))
+                ep = episode_for(p, sc, seed, mv_policy, overrides)
                 tmp = out_dir / f".{name}.tmp.png"
                 episode_figure(ep.trajectory, tmp)
                 os.replace(tmp, out_dir / name)

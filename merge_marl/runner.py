@@ -113,15 +113,39 @@ def _plain(value: Any) -> Any:
     return value
 
 
+def _policy_arg(name: str) -> Any:
+    """``name`` itself when :func:`merge_marl.policy.make_policy` can build it, else the loaded
+    factory. Once the ``importlib_metadata`` backport is imported (Dask does),
+    ``importlib.metadata.entry_points()`` returns the backport's EntryPoint class, which
+    ``merge_marl.policy.get_factory``'s isinstance check does not recognise (it returns the
+    entry point unloaded); loading it here keeps Dask workers working."""
+    from merge_marl.policy import get_factory
+
+    target = get_factory(name)
+    if isinstance(target, type) or not (hasattr(target, "load") and hasattr(target, "group")):
+        return name
+    return target.load()
+
+
+def episode_for(policy: str, scenario: str, seed: int, mv_policy: str = "idm",
+                overrides: Mapping[str, Any] | None = None) -> Any:
+    """:func:`merge_marl.run_episode` of registered names (see :func:`_policy_arg`)."""
+    from merge_marl.episode import run_episode
+
+    av = _policy_arg(policy)
+    if not isinstance(av, str | type):
+        av = av()  # a factory function: run_episode takes names, classes or instances
+    return run_episode(scenario, av, seed, mv_policy=_policy_arg(mv_policy),
+                       **dict(overrides or {}))
+
+
 def run_task(task: Task) -> dict[str, Any]:
     """Run one episode and return its row; any exception is caught into ``row["error"]``."""
     row: dict[str, Any] = {"policy": task.policy, "scenario": task.scenario, "seed": task.seed}
     t0 = time.perf_counter()
     try:
-        from merge_marl.episode import run_episode
-
-        episode = run_episode(task.scenario, task.policy, task.seed, mv_policy=task.mv_policy,
-                              **dict(task.overrides))
+        episode = episode_for(task.policy, task.scenario, task.seed, task.mv_policy,
+                              task.overrides)
         metrics = {str(k): _plain(v) for k, v in episode.metrics.items()}
         clash = set(metrics) & {*ID_COLUMNS, "error", "wall_s"}
         if clash:
@@ -206,7 +230,9 @@ def _iter_dask(tasks: Sequence[Task], scheduler: Any):
     try:
         futures = client.map(run_task, list(tasks), pure=False)
         index = {f.key: t for f, t in zip(futures, tasks, strict=True)}
-        for fut in as_completed(futures):
+        with client.as_current():  # as_completed looks the client up; ours is not the default
+            completed = as_completed(futures)
+        for fut in completed:
             yield index[fut.key], fut.result()
     finally:
         if own:
