@@ -22,12 +22,14 @@ NumPy (this keeps the problem DPP: a parameter only ever multiplies a variable):
     Yield: p^_k - p_k >= L + s0 + T_h v_k            where the opponent is in the conflict zone
            p_k <= 0                                  while the opponent has not passed the merge
                                                      point (only while the AV is upstream of it)
-    Leader (both branches, when given): p^l_k - p_k >= L + s0 + T_h v_k
+    Leader (both branches, when given): p^l_k - p_k >= L + s0 + T_h v_k   where the leader is
+                                                     in the conflict zone
 
 ``L = VEHICLE_LENGTH`` (5 m) is the centre distance of touching cars; ``s0 = 2`` m and
-``T_h = 1`` s (chosen: IDM's ``s0`` and a 1 s headway). The opponent is *in the conflict zone*
-at step k when its predicted position is at least ``-zone`` (``zone = 10`` m before the merge
-point): from there on it can be beside or behind the AV in the main lane.
+``T_h = 1`` s (chosen: IDM's ``s0`` and a 1 s headway). A main-road vehicle is *in the conflict
+zone* at step k when its predicted position is at least ``-zone`` (``zone = 10`` m before the
+merge point): from there on it can be beside, ahead of or behind the AV in the main lane; further
+upstream the projected gap to an AV still on the ramp carries no risk.
 
 Cost: ``sum_k w_v (v_k - v_ref)^2 + w_u u_k^2 + w_j (u_k - u_{k-1})^2 + rho eps_k^2`` with
 ``w_v = 1, w_u = 1, w_j = 5, rho = 1e4`` (BASELINES.md's starting weights).
@@ -197,8 +199,9 @@ class LongitudinalMPC:
                     hold = (ps < 0.0).astype(float)
                     a[1] = -hold
         if leader_s is not None:
-            a[2], b[2] = -1.0, -th
-            c[2] = gap0 - leader_s[1:]
+            lead_zone = (leader_s[1:] >= -self.zone).astype(float)
+            a[2], b[2] = -lead_zone, -th * lead_zone
+            c[2] = lead_zone * (gap0 - leader_s[1:])
         return a, b, c
 
     # ------------------------------------------------------------------ solve
