@@ -88,8 +88,14 @@ def _stats(values: Sequence[float]) -> dict[str, Any]:
     if not values:
         return {"mean": None, "std": None, "ci95": [None, None], "n": 0}
     s = summarize(list(values), seed=0)
-    return {"mean": float(s["mean"]), "std": float(s["std"]),
-            "ci95": [float(s["ci95"][0]), float(s["ci95"][1])], "n": int(s["n"])}
+    return {"mean": _num(s["mean"]), "std": _num(s["std"]),
+            "ci95": [_num(s["ci95"][0]), _num(s["ci95"][1])], "n": int(s["n"])}
+
+
+def _num(x: Any) -> float | None:
+    """A float, or ``None`` for NaN (strict JSON has no NaN; std of one value is undefined)."""
+    x = float(x)
+    return None if math.isnan(x) else x
 
 
 def summarize_rows(rows: Sequence[Mapping[str, Any]], policies: Sequence[str],
@@ -129,8 +135,8 @@ def paired_rows(rows: Sequence[Mapping[str, Any]], policies: Sequence[str],
                     continue
                 d = paired_difference([v[k] for k in keys], [ref_vals[m][k] for k in keys],
                                       seed=0)
-                metrics[m] = {"mean": float(d["mean"]),
-                              "ci95": [float(d["ci95"][0]), float(d["ci95"][1])],
+                metrics[m] = {"mean": _num(d["mean"]),
+                              "ci95": [_num(d["ci95"][0]), _num(d["ci95"][1])],
                               "n": int(d["n"])}
             out.append({"policy": p, "reference": ref, "scenario": sc, "metrics": metrics})
     return out
@@ -184,7 +190,8 @@ def build_json(rows: Sequence[Mapping[str, Any]], policies: Sequence[str],
 def _fmt(x: float | None, scale: float = 1.0, signed: bool = False) -> str:
     if x is None:
         return "n/a"
-    return f"{x * scale:+.2f}" if signed else f"{x * scale:.2f}"
+    v = round(x * scale, 2) + 0.0  # + 0.0 turns -0.0 into 0.0: no "-0.00" in the table
+    return f"{v:+.2f}" if signed else f"{v:.2f}"
 
 
 def _cell(stat: Mapping[str, Any] | None, col: Column, bold: bool, signed: bool = False) -> str:
@@ -350,7 +357,8 @@ def write_outputs(rows: Sequence[Mapping[str, Any]], out_dir: str | Path,
     out.mkdir(parents=True, exist_ok=True)
     write_episodes(rows_to_frame(rows), out / "episodes.parquet")
     doc = build_json(rows, policies, scenarios, config)
-    write_atomic(out / "leaderboard.json", (json.dumps(doc, indent=2) + "\n").encode())
+    write_atomic(out / "leaderboard.json",
+                 (json.dumps(doc, indent=2, allow_nan=False) + "\n").encode())
     md = render_markdown(doc)
     write_atomic(out / "leaderboard.md", md.encode())
     paths = [out / "episodes.parquet", out / "leaderboard.json", out / "leaderboard.md"]

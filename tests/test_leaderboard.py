@@ -1,0 +1,119 @@
+"""Leaderboard aggregation and rendering against hand-computed values."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+from merge_marl import leaderboard as lb
+
+
+def _row(policy, seed, jerk, ttc, collision, scenario="S1", error=""):
+    r = {"policy": policy, "scenario": scenario, "seed": seed, "error": error, "wall_s": 0.1}
+    if not error:
+        r.update(mean_jerk_mv=jerk, max_jerk_mv=2 * jerk, terminal_speed_tail=10.0 - jerk,
+                 mean_ttc=ttc, collision=collision, merged_ahead_of="mv_2")
+    return r
+
+
+ROWS = [
+    _row("a", 0, 0.2, 5.0, False), _row("a", 1, 0.4, 6.0, True), _row("a", 2, 0.6, 7.0, False),
+    _row("b", 0, 0.3, float("nan"), False), _row("b", 1, 0.3, 4.0, False),
+    _row("b", 2, None, None, None, error="RuntimeError: boom"),
+]
+CONFIG = {"policies": ["a", "b"], "scenarios": ["S1"], "seeds": [0, 1, 2], "overrides": {},
+          "mv_policy": "idm"}
+
+
+def test_summaries_match_hand_computed_values():
+    a, b = lb.summarize_rows(ROWS, ["a", "b"], ["S1"])
+    assert (a["episodes"], a["errors"], b["episodes"], b["errors"]) == (3, 0, 2, 1)
+    assert b["first_error"] == "RuntimeError: boom"
+    ma, mb = a["metrics"], b["metrics"]
+    assert ma["mean_jerk_mv"]["mean"] == pytest.approx(0.4)
+    assert ma["mean_jerk_mv"]["std"] == pytest.approx(0.2)  # sample std of 0.2, 0.4, 0.6
+    assert ma["collision_rate"]["mean"] == pytest.approx(1 / 3)  # booleans become rates
+    assert ma["mean_ttc"]["n"] == 3 and mb["mean_ttc"]["n"] == 1  # NaN left out, counted
+    assert mb["mean_ttc"]["mean"] == 4.0 and mb["mean_ttc"]["std"] is None
+    assert "merged_ahead_of" not in ma  # strings are not aggregated
+    lo, hi = ma["mean_jerk_mv"]["ci95"]
+    assert 0.2 <= lo < 0.4 < hi <= 0.6  # a bootstrap CI of the mean lies within the data
+
+
+def test_paired_differences_use_only_shared_seeds():
+    (d,) = lb.paired_rows(ROWS, ["a", "b"], ["S1"])
+    assert (d["policy"], d["reference"]) == ("b", "a")
+    # b completed seeds 0, 1: differences 0.3-0.2 and 0.3-0.4
+    assert d["metrics"]["mean_jerk_mv"]["mean"] == pytest.approx(0.0)
+    assert d["metrics"]["mean_jerk_mv"]["n"] == 2
+    # TTC: only seed 1 has both defined: 4 - 6
+    assert d["metrics"]["mean_ttc"]["mean"] == pytest.approx(-2.0)
+    assert d["metrics"]["mean_ttc"]["n"] == 1
+    assert d["metrics"]["collision_rate"]["mean"] == pytest.approx(-0.5)
+
+
+def test_json_document_layout():
+    doc = lb.build_json(ROWS, ["a", "b"], ["S1"], CONFIG)
+    assert doc["benchmark"] == lb.BENCHMARK_ID and re.search(r"/v\d+$", doc["benchmark"])
+    assert set(doc) >= {"benchmark", "version", "git_commit", "created", "machine", "config",
+                        "rows", "paired_differences"}
+    assert set(doc["machine"]) >= {"cpu", "cores", "python"}
+    assert doc["git_commit"] is None or re.fullmatch(r"[0-9a-f]{40}", doc["git_commit"])
+    for row in doc["rows"]:
+        assert set(row) >= {"policy", "scenario", "episodes", "metrics"}
+        assert "collision_rate" in row["metrics"]
+        for st in row["metrics"].values():
+            assert set(st) >= {"mean", "ci95"} and len(st["ci95"]) == 2
+    json.dumps(doc, allow_nan=False)  # strict JSON: no NaN anywhere
+
+
+def _table_rows(md: str, header_start: str) -> list[list[str]]:
+    lines = md.splitlines()
+    i = next(k for k, line in enumerate(lines) if line.startswith(header_start))
+    out = []
+    for line in lines[i + 2:]:
+        if not line.startswith("|"):
+            break
+        out.append([c.strip() for c in line.strip("|").split("|")])
+    return out
+
+
+def test_markdown_one_row_per_policy_best_in_bold_and_paired_table():
+    doc = lb.build_json(ROWS, ["a", "b"], ["S1"], CONFIG)
+    md = lb.render_markdown(doc)
+    rows = _table_rows(md, "| Policy | Mean jerk")
+    assert [r[0] for r in rows] == ["a", "b"]
+    a, b = rows
+    # columns: jerk (lower better), max jerk, terminal speed (higher), collision %, TTC (higher)
+    assert a[1].startswith("0.40 [") and b[1].startswith("**0.30**")
+    assert a[2].startswith("0.80 [") and b[2].startswith("**0.60**")
+    assert a[3].startswith("9.60 [") and b[3].startswith("**9.70**")
+    assert a[4].startswith("33.33 [") and b[4].startswith("**0.00**")  # shown in %
+    assert a[5].startswith("**6.00**") and b[5].startswith("4.00 [")
+    assert (a[-2], a[-1], b[-2], b[-1]) == ("3", "0", "2", "1")
+    assert "RuntimeError: boom" in md
+    paired = _table_rows(md, "| Policy | Mean jerk (m/s^3) | Max")
+    assert [r[0] for r in paired] == ["b"] and paired[0][1].startswith("+0.00 [")
+    assert paired[0][5].startswith("-2.00")
+
+
+def test_write_outputs_without_figures(tmp_path):
+    import pandas as pd
+
+    res = lb.write_outputs(ROWS, tmp_path, ["a", "b"], ["S1"], CONFIG, figures=False)
+    df = pd.read_parquet(tmp_path / "episodes.parquet")
+    assert len(df) == 6 and list(df["error"]).count("") == 5
+    assert np.isnan(df.loc[3, "mean_ttc"])
+    assert json.loads((tmp_path / "leaderboard.json").read_text())["rows"] == res["doc"]["rows"]
+    assert (tmp_path / "leaderboard.md").read_text() == res["markdown"]
+    assert not any(p.name.endswith(".tmp") for p in tmp_path.iterdir())
+
+
+def test_bar_charts_are_written(tmp_path):
+    doc = lb.build_json(ROWS, ["a", "b"], ["S1"], CONFIG)
+    paths = lb.bar_charts(doc, tmp_path)
+    assert [p.name for p in paths] == [f"{c.name}.png" for c in lb.TABLE_III]
+    assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
