@@ -1,0 +1,205 @@
+"""Environment speed: PettingZoo env, av_env, vector_env (B = 1 ... 8192), highway-env merge-v0.
+
+Run from the repo root (one core is what DESIGN.md section 11 targets)::
+
+    taskset -c 0 .venv/bin/python benchmarks/env_speed.py            # full table, ~2 min
+    .venv/bin/python benchmarks/env_speed.py --quick                  # CI smoke size
+
+Every measurement is the median over ``--repeats`` runs of about ``--seconds`` each, after one
+warm-up run; episode resets are included (each env runs episode after episode). Units:
+
+* ``steps/s``: env steps per wall second (for the vector env: batched steps, all sub-envs);
+* ``vehicle-steps/s``: steps x vehicles simulated per step (vector env: x B x (1 + MVs));
+* ``sim s / wall s``: simulated seconds per wall second (a merge-marl step is 0.1 s; a
+  highway-env ``merge-v0`` step is 1 s of simulation at its default policy frequency of 1 Hz).
+
+``--highway`` (default on when ``highway_env`` is importable: ``pip install -e ".[compare]"``)
+measures highway-env ``merge-v0`` in the same run, and the table gives each row's ratio to it in
+simulated seconds per wall second. A table is printed and JSON written to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+import merge_marl
+from merge_marl import road
+
+#: Fixed actions (PettingZoo env): the AV keeps its speed and steers in at 1 m/s; MVs coast.
+AV_ACTION = np.array([0.0, 1.0], dtype=np.float32)
+MV_ACTION = np.array([0.0], dtype=np.float32)
+
+
+def _timed(run: Callable[[float], int], seconds: float, repeats: int) -> dict:
+    """Median steps/s over ``repeats`` runs of ``run(seconds) -> steps`` (one warm-up first)."""
+    run(min(seconds, 0.3))
+    rates = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        steps = run(seconds)
+        rates.append(steps / (time.perf_counter() - t0))
+    return {"steps_per_s": statistics.median(rates), "runs": [round(r, 1) for r in rates]}
+
+
+def bench_pettingzoo(scenario: str, seconds: float, repeats: int) -> dict:
+    env = merge_marl.parallel_env(scenario)
+    env.reset(seed=0)
+
+    def run(budget: float) -> int:
+        steps, seed, t_end = 0, 0, time.perf_counter() + budget
+        while time.perf_counter() < t_end:
+            env.reset(seed=seed)
+            seed += 1
+            actions = {a: (AV_ACTION if a == "av_0" else MV_ACTION) for a in env.agents}
+            while env.agents:
+                env.step(actions)
+                steps += 1
+        return steps
+
+    out = _timed(run, seconds, repeats)
+    return {**out, "vehicles": len(env.possible_agents), "sim_s_per_step": road.TS}
+
+
+def bench_av_env(scenario: str, seconds: float, repeats: int) -> dict:
+    env = merge_marl.av_env(scenario)
+
+    def run(budget: float) -> int:
+        steps, seed, t_end = 0, 0, time.perf_counter() + budget
+        while time.perf_counter() < t_end:
+            env.reset(seed=seed)
+            seed += 1
+            done = False
+            while not done:
+                _, _, term, trunc, _ = env.step(AV_ACTION)
+                done = term or trunc
+                steps += 1
+        return steps
+
+    out = _timed(run, seconds, repeats)
+    return {**out, "vehicles": env.parallel_env.n_mv_max + 1, "sim_s_per_step": road.TS}
+
+
+def bench_vector(scenario: str, num_envs: int, seconds: float, repeats: int) -> dict:
+    env = merge_marl.vector_env(num_envs, scenario)
+    env.reset(seed=0)
+    actions = np.tile(AV_ACTION, (num_envs, 1))
+
+    def run(budget: float) -> int:
+        steps, t_end = 0, time.perf_counter() + budget
+        while time.perf_counter() < t_end:
+            env.step(actions)  # autoreset (NEXT_STEP) keeps every sub-env busy
+            steps += 1
+        return steps
+
+    out = _timed(run, seconds, repeats)
+    return {**out, "vehicles": num_envs * env.n_slots, "sim_s_per_step": road.TS * num_envs}
+
+
+def bench_highway(seconds: float, repeats: int) -> dict:
+    import warnings
+
+    import gymnasium
+    import highway_env  # noqa: F401  (registers merge-v0)
+
+    with warnings.catch_warnings():  # "merge-v0 is out of date": v0 is the documented reference
+        warnings.simplefilter("ignore", DeprecationWarning)
+        env = gymnasium.make("merge-v0")
+    env.reset(seed=0)
+    cfg = env.unwrapped.config
+    idle = 1  # DiscreteMetaAction: 0 LANE_LEFT, 1 IDLE, 2 LANE_RIGHT, 3 FASTER, 4 SLOWER
+
+    def run(budget: float) -> int:
+        steps, seed, t_end = 0, 0, time.perf_counter() + budget
+        while time.perf_counter() < t_end:
+            env.reset(seed=seed)
+            seed += 1
+            done = False
+            while not done:
+                _, _, term, trunc, _ = env.step(idle)
+                done = term or trunc
+                steps += 1
+        return steps
+
+    out = _timed(run, seconds, repeats)
+    n_veh = len(env.unwrapped.road.vehicles)
+    import highway_env as he
+    return {**out, "vehicles": n_veh, "sim_s_per_step": 1.0 / cfg["policy_frequency"],
+            "simulation_frequency": cfg["simulation_frequency"],
+            "version": getattr(he, "__version__", "unknown")}
+
+
+def _machine() -> dict:
+    affinity = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+    return {"python": sys.version.split()[0], "numpy": np.__version__,
+            "platform": platform.platform(), "processor": platform.processor(),
+            "cpu_count": os.cpu_count(), "affinity": affinity}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenario", default="S1")
+    ap.add_argument("--sizes", default="1,64,1024,8192", help="vector env batch sizes")
+    ap.add_argument("--seconds", type=float, default=2.0, help="wall seconds per run")
+    ap.add_argument("--repeats", type=int, default=5, help="runs per measurement (median)")
+    ap.add_argument("--quick", action="store_true", help="CI smoke: tiny runs, B <= 64")
+    ap.add_argument("--highway", choices=("auto", "yes", "no"), default="auto")
+    ap.add_argument("--out", default="results/env_speed.json")
+    args = ap.parse_args(argv)
+    sizes = [int(x) for x in args.sizes.split(",") if x]
+    if args.quick:
+        args.seconds, args.repeats = 0.2, 1
+        sizes = [b for b in sizes if b <= 64] or [1]
+    if args.repeats < 1 or args.seconds <= 0:
+        ap.error("--repeats must be >= 1 and --seconds > 0")
+    use_hw = {"yes": True, "no": False}.get(args.highway,
+                                             importlib.util.find_spec("highway_env") is not None)
+
+    rows: dict[str, dict] = {}
+    rows["pettingzoo"] = bench_pettingzoo(args.scenario, args.seconds, args.repeats)
+    rows["av_env"] = bench_av_env(args.scenario, args.seconds, args.repeats)
+    for b in sizes:
+        rows[f"vector_env B={b}"] = bench_vector(args.scenario, b, args.seconds, args.repeats)
+    if use_hw:
+        rows["highway-env merge-v0"] = bench_highway(args.seconds, args.repeats)
+    for r in rows.values():
+        r["vehicle_steps_per_s"] = r["steps_per_s"] * r["vehicles"]
+        r["sim_s_per_wall_s"] = r["steps_per_s"] * r["sim_s_per_step"]
+    ref = rows.get("highway-env merge-v0")
+    for r in rows.values():
+        r["x_highway_env"] = r["sim_s_per_wall_s"] / ref["sim_s_per_wall_s"] if ref else None
+
+    print(f"scenario {args.scenario}; median of {args.repeats} x {args.seconds:g} s runs")
+    head = (f"{'env':<22}{'steps/s':>12}{'vehicle-steps/s':>18}{'sim s/wall s':>15}"
+            f"{'x highway-env':>15}")
+    print(head)
+    print("-" * len(head))
+    for name, r in rows.items():
+        ratio = f"{r['x_highway_env']:.1f}" if r["x_highway_env"] is not None else "-"
+        print(f"{name:<22}{r['steps_per_s']:>12,.0f}{r['vehicle_steps_per_s']:>18,.0f}"
+              f"{r['sim_s_per_wall_s']:>15,.0f}{ratio:>15}")
+    result = {"benchmark": "env_speed", "version": merge_marl.__version__,
+              "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "machine": _machine(),
+              "scenario": args.scenario, "seconds": args.seconds, "repeats": args.repeats,
+              "rows": rows}
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(out.suffix + ".tmp")
+    tmp.write_text(json.dumps(result, indent=2))
+    tmp.replace(out)
+    print(f"wrote {out}")
+    return result
+
+
+if __name__ == "__main__":
+    main()
