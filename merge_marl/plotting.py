@@ -1,0 +1,196 @@
+"""The episode figure (the paper's Fig. 3 panels plus a space-time diagram), matplotlib Agg, PNG.
+
+:func:`episode_figure` draws one recorded :class:`~merge_marl.trajectory.Trajectory` on an
+off-screen Agg canvas (no window ever opens, whatever ``MPLBACKEND`` says) in six panels:
+
+(a) AV speed (m/s) over time; (b) longitudinal distance ``s_MV - s_AV`` (m) from the AV to each
+MV (positive: the MV is ahead); (c) the merging sequence: each vehicle's place in the priority
+order (1 = first through the merge), taken from the AV's decision records (``priority``) when it
+publishes them and otherwise from projected arrival at the merge point at current speeds
+(:func:`merging_order`); (d) the AV's estimate of each MV's driving style ``omega_hat`` (solid,
+with its bounds shaded when recorded) and the true value (dashed); (e) the space-time diagram,
+``s`` over ``t`` for every vehicle (the AV dotted until it merges); (f) the AV's lateral offset
+``y`` (m) with the main-lane threshold. Panels work when the AV policy records no decisions (a
+constant-speed AV): (d) then shows the true styles only and says so.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from merge_marl import games, road
+from merge_marl.trajectory import Trajectory
+
+AV_COLOR = "black"
+
+
+def agent_colors(agents: list[str]) -> dict[str, tuple]:
+    """A fixed colour per agent: the AV black, MVs from matplotlib's ``tab10`` by index."""
+    from matplotlib import colormaps
+
+    cmap = colormaps["tab10"]
+    return {"av_0": AV_COLOR} | {a: cmap(i % 10) for i, a in enumerate(agents[1:])}
+
+
+def merging_order(traj: Trajectory) -> np.ndarray:
+    """``(T, N)`` int: each vehicle's place (1 = first) in the merging sequence at every row.
+
+    Vehicles already past the conflict point come first, in order of position; the others by
+    projected arrival time ``d / v`` at current speeds (:func:`merge_marl.games.game_distances`'s
+    conflict point: the merge point, or the AV's position once it is in the convergence area).
+    """
+    d = np.maximum(traj.s[:, :1], 0.0) - traj.s  # to the conflict point (the AV's: 0 once past)
+    v = np.maximum(traj.v, games.V_MIN)
+    # at or past it: a negative key, smaller the further on; upstream: the arrival time
+    arrival = np.where(d > 0.0, d / v, d * 1e-6 - 1e-3)
+    order = np.argsort(arrival, axis=1, kind="stable")
+    rank = np.empty_like(order)
+    rows = np.arange(order.shape[0])[:, None]
+    rank[rows, order] = np.arange(1, order.shape[1] + 1)
+    return rank
+
+
+def _recorded_order(traj: Trajectory) -> np.ndarray | None:
+    """Ranks from the decision records' ``priority`` lists (None if no record has one)."""
+    recs = traj.decision_records()
+    if not any("priority" in r for r in recs):
+        return None
+    rank = np.full(traj.s.shape, np.nan)
+    col = {a: i for i, a in enumerate(traj.agents)}
+    for k, r in enumerate(recs):
+        for place, agent in enumerate(r.get("priority") or (), start=1):
+            if agent in col:
+                rank[k, col[agent]] = place
+    return rank
+
+
+def _style_history(traj: Trajectory):
+    """``(est, lo, hi)`` ``(T, n_mv)`` arrays of omega_hat and its bounds (NaN where absent)."""
+    n_mv = len(traj.agents) - 1
+    est = np.full((len(traj.t), n_mv), np.nan)
+    lo, hi = est.copy(), est.copy()
+    col = {a: i for i, a in enumerate(traj.mv_agents)}
+    for k, r in enumerate(traj.decision_records()):
+        for agent, value in (r.get("omega_hat") or {}).items():
+            agent = f"mv_{agent}" if isinstance(agent, int) else str(agent)
+            if agent in col:
+                est[k, col[agent]] = value
+        for agent, bounds in (r.get("omega_bounds") or {}).items():
+            agent = f"mv_{agent}" if isinstance(agent, int) else str(agent)
+            if agent in col and bounds is not None and len(bounds) == 2:
+                lo[k, col[agent]], hi[k, col[agent]] = bounds
+    return est, lo, hi
+
+
+def _events_text(traj: Trajectory) -> str:
+    parts = []
+    for name in ("merged", "collision", "merge_failed"):
+        k = traj.event_step(name)
+        if k is not None:
+            parts.append(f"{name.replace('_', ' ')} at t = {traj.t[k]:.1f} s")
+    return ", ".join(parts) or "no merge by the horizon"
+
+
+def _mark_events(ax, traj: Trajectory) -> None:
+    styles = {"merged": ("tab:green", "-"), "collision": ("tab:red", "-"),
+              "merge_failed": ("tab:orange", "-")}
+    for name, (color, ls) in styles.items():
+        k = traj.event_step(name)
+        if k is not None:
+            ax.axvline(traj.t[k], color=color, ls=ls, lw=0.8, alpha=0.6)
+
+
+def episode_figure(traj: Trajectory, path: str | os.PathLike, dpi: int = 110) -> Path:
+    """Draw the six panels of one episode and write them to ``path`` (PNG); return the path."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+
+    path = Path(path)
+    fig = Figure(figsize=(13, 11), dpi=dpi, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(3, 2, sharex=True)
+    (ax_v, ax_d), (ax_seq, ax_style), (ax_st, ax_y) = axes
+    t = traj.t
+    colors = agent_colors(traj.agents)
+    mv = traj.mv_agents
+
+    ax_v.plot(t, traj.v[:, 0], color=AV_COLOR, label="av_0")
+    ax_v.set(ylabel="AV speed (m/s)", title="(a) AV velocity")
+
+    for i, a in enumerate(mv, start=1):
+        ax_d.plot(t, traj.s[:, i] - traj.s[:, 0], color=colors[a], label=a)
+    ax_d.axhline(0.0, color="grey", lw=0.6)
+    ax_d.set(ylabel="s_MV - s_AV (m)", title="(b) distance from the AV to each MV")
+
+    rank = _recorded_order(traj)
+    source = "the AV's priority queue"
+    if rank is None:
+        rank, source = merging_order(traj), "projected arrival at the merge point"
+    for i, a in enumerate(traj.agents):
+        ax_seq.step(t, rank[:, i], where="post", color=colors[a],
+                    lw=2.2 if a == "av_0" else 1.2, label=a)
+    ax_seq.set_yticks(range(1, len(traj.agents) + 1))
+    ax_seq.set_ylim(len(traj.agents) + 0.5, 0.5)
+    ax_seq.set(ylabel="place in merging sequence (1 = first)",
+               title=f"(c) merging sequence ({source})")
+
+    est, lo, hi = _style_history(traj)
+    for i, a in enumerate(mv):
+        c = colors[a]
+        if np.isfinite(est[:, i]).any():
+            ax_style.plot(t, est[:, i], color=c, label=f"{a} estimate")
+        if np.isfinite(lo[:, i]).any():
+            ax_style.fill_between(t, lo[:, i], hi[:, i], color=c, alpha=0.12, lw=0)
+        ax_style.axhline(traj.omega_true[i], color=c, ls="--", lw=1.0)
+    if not np.isfinite(est).any():
+        ax_style.text(0.5, 0.5, "the AV policy records no style estimates\n(dashed: true styles)",
+                      transform=ax_style.transAxes, ha="center", va="center", color="grey")
+    ax_style.set_ylim(-0.02, 1.02)
+    ax_style.set(ylabel="driving style omega (1)",
+                 title="(d) estimated style of each MV (dashed: true)")
+
+    ramp = ~traj.in_main[:, 0]
+    dotted = ramp | np.r_[False, ramp[:-1]]  # up to the merge row, so the two parts join
+    for i, a in enumerate(traj.agents):
+        if a == "av_0":
+            ax_st.plot(t, np.where(dotted, traj.s[:, 0], np.nan), color=AV_COLOR, ls=":", lw=2)
+            ax_st.plot(t, np.where(ramp, np.nan, traj.s[:, 0]), color=AV_COLOR, lw=2)
+        else:
+            ax_st.plot(t, traj.s[:, i], color=colors[a], lw=1.2)
+    ax_st.axhline(0.0, color="grey", lw=0.8, ls="--", label="merge point")
+    ax_st.axhline(traj.conv_length, color="grey", lw=0.8, ls="-.",
+                  label="end of convergence area")
+    ax_st.legend(loc="upper left", fontsize="small")
+    ax_st.set(xlabel="t (s)", ylabel="s (m)",
+              title="(e) space-time diagram (AV dotted before it merges)")
+
+    ax_y.plot(t, traj.y, color=AV_COLOR)
+    ax_y.axhline(road.MAIN_LANE_Y, color="grey", lw=0.8, ls="--", label="main-lane threshold")
+    ax_y.legend(loc="upper left", fontsize="small")
+    ax_y.set(xlabel="t (s)", ylabel="AV lateral offset y (m)", title="(f) AV lateral offset")
+
+    for ax in axes.flat:
+        _mark_events(ax, traj)
+        ax.grid(alpha=0.3)
+    handles = [Line2D([], [], color=colors[a], lw=2 if a == "av_0" else 1.2, label=a)
+               for a in traj.agents]
+    handles += [Line2D([], [], color="tab:green", lw=0.8, label="merge"),
+                Line2D([], [], color="tab:red", lw=0.8, label="collision"),
+                Line2D([], [], color="grey", ls="--", lw=1, label="true style / reference")]
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 8))
+    seed = "" if traj.seed is None else f", seed {traj.seed}"
+    fig.suptitle(f"{traj.scenario or 'episode'}{seed}: AV {traj.av_policy or '?'} vs MV "
+                 f"{traj.mv_policy or '?'} ({_events_text(traj)})")
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    try:
+        fig.savefig(tmp, format="png")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
