@@ -1,0 +1,296 @@
+"""The paper's evolutionary-game (EGT) AV merging policy (Section III, DESIGN.md section 7).
+
+Every ``planner_period`` (0.2 s, the paper's 5 Hz behaviour planner) the AV
+
+1. takes its opponent from the priority queue (:class:`merge_marl.priority.PriorityQueue`,
+   Algorithm 1): the MV immediately behind it in projected arrival order;
+2. updates that MV's style bounds (:mod:`merge_marl.policies.style`, Algorithm 3) from the MV's
+   observed acceleration, read against the state the MV reacted to: the AV's own observation
+   ``reaction_delay + Ts`` ago (a human reaction time of 0.5 s is assumed, never measured);
+3. builds the 2x2 game with its own ``omega`` and the estimate, solves it by replicator dynamics
+   (:func:`merge_marl.games.solve_game`: the ESS, or the time-averaged orbit when there is
+   none) and decides **Merge iff p* < q***.
+
+A Yield decision held for the decision period ``h`` (1 s) is committed: the AV moves behind the
+opponent in the queue for good and the next game is with the next MV. An opponent that would
+reach the conflict point more than ``H`` (5 s) after the AV is no conflict: the AV merges.
+
+Control, on the ramp: the paper's law ``u = 2 (d - v t) / t^2`` with the ``t`` of the decision
+(Merge: arrive ``T`` before the opponent, ``t = d_mv / v_mv - T``; Yield: ``T`` after it),
+clipped to ``[A_MIN, A_MAX]``. While the opponent's style is still undecided (its bounds
+straddle the current threshold), the Merge law is raised to at least ``probe_accel``: the
+*proactive test* that makes the MV reveal itself (DESIGN.md leaves the proactive acceleration
+open; see docs/egt.md).
+
+After the merge point (convergence area): the lane-change MPC
+(:class:`merge_marl.mpc.LongitudinalMPC`, one CVXPY/Clarabel QP built once) keeps the chosen gap:
+leader = the MV ahead of the AV, opponent = the MV behind (branch ``"merge"``), or, when the AV
+yields to the MV beside it, branch ``"yield"`` against it. The AV moves laterally at ``VY_MAX``
+once the gap is safe (see :meth:`EGTPolicy._gap_safe`). If the QP fails, the MPC's documented
+fallback (comfortable braking within the jerk limit) is applied, no lateral move is started, and
+``solver_failures`` counts it.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from merge_marl import games, road
+from merge_marl.policies.style import StyleEstimator
+from merge_marl.priority import Observed, PriorityQueue, arrival_times, unpack_av_obs
+
+
+class EGTPolicy:
+    """The paper's EGT merging planner with online style estimation (Algorithms 1 and 3)."""
+
+    role = "av"
+    description = ("paper's evolutionary-game planner: replicator-dynamics ESS, online MV style "
+                   "estimation, priority queue, lane-change MPC")
+
+    def __init__(self, omega: float = 0.5, T: float = games.SAFE_HEADWAY, h: float = 1.0,
+                 H: float = 5.0, planner_period: float = 0.2, probe_accel: float = 0.5,
+                 reaction_delay: float = 0.5, v_des: float = 12.0, mpc_horizon: int = 30,
+                 accel_band: float = 0.1, confirm: int = 2) -> None:
+        """``omega``: the AV's own style; ``T`` (s): the game's safe headway; ``h``, ``H``,
+        ``planner_period`` (s): decision period, conflict horizon, planner period;
+        ``probe_accel`` (m/s^2): the proactive test's minimum acceleration; ``reaction_delay``
+        (s): the MV reaction time the estimator assumes; ``v_des`` (m/s): the MPC's reference
+        speed; ``mpc_horizon`` (steps); ``accel_band``, ``confirm``: estimator guards."""
+        for name, val, lo, hi in (("omega", omega, 0.0, 1.0), ("T", T, 0.0, 10.0),
+                                  ("h", h, 0.0, 30.0), ("H", H, 0.0, 60.0),
+                                  ("planner_period", planner_period, 0.0, 10.0),
+                                  ("probe_accel", probe_accel, -1e-12, road.A_MAX),
+                                  ("reaction_delay", reaction_delay, -1e-12, 5.0),
+                                  ("v_des", v_des, 0.0, 60.0)):
+            if not (isinstance(val, int | float) and np.isfinite(val) and lo < val <= hi):
+                raise ValueError(f"{name} must be a number in ({lo:g}, {hi:g}], got {val!r}")
+        self.omega, self.T, self.h, self.H = float(omega), float(T), float(h), float(H)
+        self.period_steps = max(1, round(planner_period / road.TS))
+        self.decision_steps = max(1, round(h / road.TS))
+        self.lag = round(reaction_delay / road.TS) + 1  # the MV's a(t) reacts to obs(t - lag)
+        self.probe_accel, self.v_des = float(probe_accel), float(v_des)
+        self.mpc_horizon = int(mpc_horizon)
+        self.estimator = StyleEstimator(accel_band=accel_band, confirm=confirm)
+        self.queue = PriorityQueue()
+        self._mpc = None  # built on first use (cvxpy import), then re-solved
+        self._past: deque[Observed] = deque(maxlen=self.lag + 1)
+        self.agent: str | None = None
+        self.last_decision: dict = {}
+        self.reset("av_0")
+
+    # ------------------------------------------------------------------ API
+    def reset(self, agent: str, seed: int | None = None) -> None:
+        self.agent = agent
+        self.estimator.reset()
+        self.queue.reset()
+        self._past.clear()
+        self._step = 0
+        self._yield_since: int | None = None
+        self._opponent: int | None = None
+        self._decision = "merge"
+        self._game: dict = {"p_star": None, "q_star": None, "ess": "none"}
+        self._last_accel = 0.0
+        self._solver_failures = 0
+        self._lateral = 0.0
+        self.last_decision = {}
+        if self._mpc is not None:
+            self._mpc.solver_failures = 0
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        o = unpack_av_obs(obs)
+        self._past.append(o)
+        if self._step % self.period_steps == 0:
+            self._plan(o)
+        if o.s >= 0.0:
+            accel, lateral = self._lane_change(o)
+        else:
+            accel, lateral = self._ramp_control(o), 0.0
+        self._step += 1
+        self._last_accel = accel
+        self._record(o, lateral)
+        return np.array([accel, lateral], dtype=np.float32)
+
+    # ------------------------------------------------------------------ behaviour planner
+    def _plan(self, o: Observed) -> None:
+        t_now = self._step * road.TS
+        self._update_styles(t_now)
+        opp = self.queue.opponent(o)
+        if opp != self._opponent:
+            self._yield_since = None
+        self._opponent = opp
+        if opp is None:
+            self._decision = "merge"
+            self._game = {"p_star": None, "q_star": None, "ess": "none"}
+            return
+        k = int(np.flatnonzero(o.ids == opp)[0])
+        d_av, v_av, d_mv, v_mv = games.game_distances(o.s, o.v, o.mv_s[k], o.mv_v[k])
+        if d_mv / v_mv - d_av / v_av > self.H:  # too far behind to conflict within H
+            p, q, label = 0.0, 1.0, "no conflict"
+        else:
+            U, V = games.payoff_matrices(d_av, v_av, d_mv, v_mv, self.omega,
+                                         self.estimator.estimate(opp), self.T)
+            p, q, label = games.solve_game(U, V)
+        self._game = {"p_star": p, "q_star": q, "ess": label}
+        if p < q:
+            self._decision, self._yield_since = "merge", None
+            return
+        self._decision = "yield"
+        if self._yield_since is None:
+            self._yield_since = self._step
+        if self._step - self._yield_since >= self.decision_steps:
+            self.queue.yield_to(opp)  # Algorithm 1: the AV moves behind it for good
+            self._yield_since = None
+
+    def _update_styles(self, t_now: float) -> None:
+        """Algorithm 3 for the MV that was challenged at the state it is reacting to now."""
+        if len(self._past) <= self.lag:
+            return
+        then, now = self._past[0], self._past[-1]
+        if then.merged or len(then.ids) == 0:
+            return
+        mv = self._challenged(then)
+        if mv is None or mv not in now.ids:
+            return
+        k_then = int(np.flatnonzero(then.ids == mv)[0])
+        k_now = int(np.flatnonzero(now.ids == mv)[0])
+        d_av, v_av, d_mv, v_mv = games.game_distances(then.s, then.v, then.mv_s[k_then],
+                                                      then.mv_v[k_then])
+        thr = float(games.mv_yield_threshold(d_av, v_av, d_mv, v_mv, self.T))
+        self.estimator.observe(mv, float(now.mv_a[k_now]), thr, t_now)
+
+    @staticmethod
+    def _challenged(o: Observed) -> int | None:
+        """The MV immediately behind the AV in projected arrival whose main-lane leader is not
+        behind the AV: the one a merge attempt confronts (from the AV's observation)."""
+        t_av, t_mv = arrival_times(o)
+        behind = t_mv > t_av
+        if not behind.any():
+            return None
+        k = int(np.flatnonzero(behind)[np.argmin(t_mv[behind])])
+        ahead = o.mv_s > o.mv_s[k]
+        if ahead.any():
+            j = int(np.flatnonzero(ahead)[np.argmin(o.mv_s[ahead])])
+            if t_mv[j] > t_av:
+                return None
+        return int(o.ids[k])
+
+    # ------------------------------------------------------------------ control
+    def _ramp_control(self, o: Observed) -> float:
+        """The paper's control law toward the decision's arrival time (m/s^2)."""
+        target = self._reference_mv(o)
+        if target is None:
+            return float(np.clip((self.v_des - o.v) / 2.0, road.A_MIN, road.A_MAX))
+        k, merge = target
+        d_av, v_av, d_mv, v_mv = games.game_distances(o.s, o.v, o.mv_s[k], o.mv_v[k])
+        t = d_mv / v_mv + (-self.T if merge else self.T)
+        t = max(t, games.T_MIN)
+        u = float(games.mean_acceleration(d_av, v_av, t))
+        if merge and self._undecided(o):
+            u = max(u, self.probe_accel)
+        return float(np.clip(u, road.A_MIN, road.A_MAX))
+
+    def _reference_mv(self, o: Observed) -> tuple[int, bool] | None:
+        """``(slot, merge)``: the MV whose arrival the control law times against, or None."""
+        if self._opponent is not None and self._opponent in o.ids:
+            k = int(np.flatnonzero(o.ids == self._opponent)[0])
+            return k, self._decision == "merge"
+        # no opponent: stay T behind the last MV the AV yielded to
+        _, t_mv = arrival_times(o)
+        yielded = np.isin(o.ids, list(self.queue.yielded))
+        if not yielded.any():
+            return None
+        k = int(np.flatnonzero(yielded)[np.argmax(t_mv[yielded])])
+        return k, False
+
+    def _undecided(self, o: Observed) -> bool:
+        """The opponent's style bounds straddle its current Yield/Accelerate threshold."""
+        if self._opponent is None or self._opponent not in o.ids:
+            return False
+        k = int(np.flatnonzero(o.ids == self._opponent)[0])
+        d_av, v_av, d_mv, v_mv = games.game_distances(o.s, o.v, o.mv_s[k], o.mv_v[k])
+        thr = float(games.mv_yield_threshold(d_av, v_av, d_mv, v_mv, self.T))
+        lo, hi = self.estimator.bounds(self._opponent)
+        return lo < thr < hi
+
+    def _neighbours(self, o: Observed) -> tuple[int | None, int | None]:
+        """Slots of the nearest MV ahead of and behind the AV by position (None if none)."""
+        ahead, behind = o.mv_s > o.s, o.mv_s <= o.s
+        lead = int(np.flatnonzero(ahead)[np.argmin(o.mv_s[ahead])]) if ahead.any() else None
+        foll = int(np.flatnonzero(behind)[np.argmax(o.mv_s[behind])]) if behind.any() else None
+        return lead, foll
+
+    def _gap_safe(self, o: Observed, lead: int | None, foll: int | None) -> bool:
+        """Room to move over: bumper gaps of at least ``s0 + 0.5 s * v`` to the leader and
+        ``s0 + 1 s * v_f`` plus the follower's braking distance difference to the follower
+        (s0 = 2 m, comfortable deceleration 3 m/s^2)."""
+        s0, L = 2.0, road.VEHICLE_LENGTH
+        if lead is not None:
+            gap = o.mv_s[lead] - o.s - L
+            close = max(0.0, o.v - o.mv_v[lead])
+            if gap < s0 + 0.5 * o.v + close ** 2 / 6.0:
+                return False
+        if foll is not None:
+            gap = o.s - o.mv_s[foll] - L
+            close = max(0.0, o.mv_v[foll] - o.v)
+            if gap < s0 + 1.0 * o.mv_v[foll] + close ** 2 / 6.0:
+                return False
+        return True
+
+    def _lane_change(self, o: Observed) -> tuple[float, float]:
+        """Convergence area / main lane: the MPC keeps the gap, lateral move when safe."""
+        from merge_marl.mpc import LongitudinalMPC, constant_acceleration_prediction
+
+        if self._mpc is None:
+            self._mpc = LongitudinalMPC(horizon=self.mpc_horizon)
+        lead, foll = self._neighbours(o)
+        n = self._mpc.horizon
+        yielding_to = None
+        if not o.merged and self._decision == "yield" and self._opponent in o.ids:
+            yielding_to = int(np.flatnonzero(o.ids == self._opponent)[0])
+        kw: dict = {}
+        if lead is not None:
+            ls, lv = constant_acceleration_prediction(o.mv_s[lead], o.mv_v[lead], 0.0, n)
+            kw.update(leader_s=ls, leader_v=lv)
+        opp = yielding_to if yielding_to is not None else foll
+        if opp is not None:
+            os_, ov = constant_acceleration_prediction(o.mv_s[opp], o.mv_v[opp],
+                                                       float(o.mv_a[opp]), n, decay_time=2.0)
+            kw.update(opp_s=os_, opp_v=ov)
+        branch = "yield" if yielding_to is not None else "merge"
+        if branch == "yield" and lead is not None and o.mv_s[lead] == o.mv_s[yielding_to]:
+            kw.pop("leader_s"), kw.pop("leader_v")
+        res = self._mpc.solve(o.s, o.v, self._last_accel, self.v_des, branch=branch, **kw)
+        self._solver_failures = self._mpc.solver_failures
+        accel = float(np.clip(res.accel, road.A_MIN, road.A_MAX))
+        if o.merged:
+            lateral = road.VY_MAX if o.y < road.LANE_WIDTH else 0.0
+        elif res.ok and yielding_to is None and self._gap_safe(o, lead, foll):
+            lateral = road.VY_MAX
+        elif o.y > 0 and res.ok and yielding_to is None:
+            lateral = 0.0  # hold the lateral offset until the gap is safe again
+        else:
+            lateral = -road.VY_MAX if o.y > 0 else 0.0
+        self._mpc_status = res.status
+        return accel, lateral
+
+    # ------------------------------------------------------------------ record
+    def _record(self, o: Observed, lateral: float) -> None:
+        est = self.estimator
+        seen = sorted(est.mvs)
+        self.last_decision = {
+            "decision": self._decision,
+            "opponent": None if self._opponent is None else f"mv_{self._opponent}",
+            "p_star": self._game["p_star"],
+            "q_star": self._game["q_star"],
+            "ess": self._game["ess"],
+            "omega_hat": {f"mv_{i}": est.estimate(i) for i in seen},
+            "omega_bounds": {f"mv_{i}": list(est.bounds(i)) for i in seen},
+            "solver_failures": int(self._solver_failures),
+            "queue": self.queue.order(o),
+            "yielded_to": sorted(f"mv_{i}" for i in self.queue.yielded),
+            "phase": "main lane" if o.merged else ("lane change" if o.s >= 0 else "ramp"),
+            "lateral": float(lateral),
+            "style_updates": len(est.history),
+        }
