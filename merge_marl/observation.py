@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from merge_marl import _kernels
 from merge_marl.world import World
 
 AV_SLOTS = 10
@@ -48,58 +49,20 @@ AV_INDEX = {name: i for i, name in enumerate(AV_EGO_FIELDS)}
 _MV_FLAGS = ("leader_present", "follower_present", "av_signal", "av_in_main")
 
 
-def _fill_neighbour(out: np.ndarray, world: World, idx: np.ndarray) -> None:
-    """Write [present, s, v, a] of the vehicles ``idx`` (-1 = none: all zero) into ``out``."""
-    present = idx >= 0
-    safe = np.maximum(idx, 0)
-    out[..., 0] = present
-    out[..., 1] = world.take(world.s, safe) * present
-    out[..., 2] = world.take(world.v, safe) * present
-    out[..., 3] = world.take(world.a, safe) * present
-
-
 def mv_observations(world: World) -> np.ndarray:
     """``(B, N - 1, MV_OBS_DIM)`` float64 observations of every MV slot (padding included)."""
     B, N = world.s.shape
     out = np.empty((B, N - 1, MV_OBS_DIM))
-    out[..., 0] = world.s[:, 1:]
-    out[..., 1] = world.v[:, 1:]
-    out[..., 2] = world.a[:, 1:]
-    _fill_neighbour(out[..., 3:7], world, world.leader[:, 1:])
-    _fill_neighbour(out[..., 7:11], world, world.follower[:, 1:])
-    out[..., 11] = world.s[:, :1]
-    out[..., 12] = world.v[:, :1]
-    out[..., 13] = world.a[:, :1]
-    out[..., 14] = world.y[:, None]
-    out[..., 15] = (~world.merged)[:, None]
-    out[..., 16] = world.merged[:, None]
+    _kernels.mv_observations(world.s, world.v, world.a, world.y, world.merged, world.leader,
+                             world.follower, out)
     return out
 
 
 def av_observations(world: World) -> np.ndarray:
     """``(B, AV_OBS_DIM)`` float64 observations of the AV."""
-    B, N = world.s.shape
-    out = np.zeros((B, AV_OBS_DIM))
-    out[:, 0] = world.s[:, 0]
-    out[:, 1] = world.v[:, 0]
-    out[:, 2] = world.a[:, 0]
-    out[:, 3] = world.y
-    out[:, 4] = world.conv_length - world.s[:, 0]
-    out[:, 5] = world.merged
-    dist = np.abs(world.s[:, 1:] - world.s[:, :1])
-    dist = np.where(world.active[:, 1:], dist, np.inf)
-    k = min(AV_SLOTS, N - 1)
-    order = np.argsort(dist, axis=1, kind="stable")[:, :k]
-    present = world.take(world.active, order + 1)
-    veh = order + 1
-    start = len(AV_EGO_FIELDS)
-    slots = out[:, start:start + k * len(AV_SLOT_FIELDS)].reshape(B, k, len(AV_SLOT_FIELDS))
-    slots[..., 0] = present
-    slots[..., 1] = order * present
-    slots[..., 2] = world.take(world.s, veh) * present
-    slots[..., 3] = world.take(world.v, veh) * present
-    slots[..., 4] = world.take(world.a, veh) * present
-    out[:, start:start + k * len(AV_SLOT_FIELDS)] = slots.reshape(B, -1)
+    out = np.empty((world.s.shape[0], AV_OBS_DIM))
+    _kernels.av_observations(world.s, world.v, world.a, world.y, world.merged, world.active,
+                             world.conv_length, AV_SLOTS, out)
     return out
 
 

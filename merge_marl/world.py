@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from merge_marl import road
+from merge_marl import _kernels, road
 from merge_marl.scenario import ScenarioInstance
 
 #: Position of inactive padding slots: far upstream, never in anyone's neighbourhood.
@@ -126,25 +126,8 @@ class World:
         return main
 
     def refresh_neighbours(self) -> None:
-        """Recompute ``leader``/``follower`` (main-lane order) and return nothing.
-
-        Sorting the main-lane vehicles by ``s`` puts direct neighbours next to each other, so
-        this is ``O(N log N)`` per row with no Python loop over rows or vehicles.
-        """
-        main = self.in_main_lane()
-        key = np.where(main, self.s, -np.inf)
-        order = np.argsort(key, axis=1, kind="stable")
-        rows = self._rows()
-        sorted_main = main[rows, order]
-        B, N = self.s.shape
-        ahead = np.full((B, N), -1, dtype=np.int64)
-        behind = np.full((B, N), -1, dtype=np.int64)
-        # in sorted order, the leader of position k is position k+1 (when both are main-lane)
-        pair_ok = sorted_main[:, 1:] & sorted_main[:, :-1]
-        ahead[rows, order[:, :-1]] = np.where(pair_ok, order[:, 1:], -1)
-        behind[rows, order[:, 1:]] = np.where(pair_ok, order[:, :-1], -1)
-        self.leader = ahead
-        self.follower = behind
+        """Recompute ``leader``/``follower`` (main-lane order by ``s``, ties by index)."""
+        _kernels.neighbours(self.s, self.active, self.merged, self.leader, self.follower)
 
     def _rows(self) -> np.ndarray:
         """``(B, 1)`` row indices for fancy indexing (cached; B never changes)."""
@@ -164,44 +147,22 @@ class World:
 
     # ------------------------------------------------------------------ dynamics
     def step(self, accel: np.ndarray, lateral_speed: np.ndarray) -> None:
-        """Advance every row by one step ``TS``.
+        """Advance every row by one step ``TS``, updating the arrays in place.
 
         ``accel`` ``(B, N)`` longitudinal accelerations (m/s^2; entries for inactive slots are
         ignored), ``lateral_speed`` ``(B,)`` the AV's lateral speed (m/s). Values are clipped to
         the physical bounds here; callers that must report clipping do so before calling.
+        The loops are compiled (:mod:`merge_marl._kernels`).
         """
-        ts = road.TS
-        a = np.clip(accel, road.A_MIN, road.A_MAX) * self.active
-        # a stopped vehicle cannot roll backwards: the applied acceleration is what changes v
-        v_new = np.maximum(self.v + a * ts, 0.0)
-        self.a = (v_new - self.v) / ts
-        self.s = self.s + self.v * ts
-        self.v = v_new
-
-        in_conv = self.s[:, 0] >= 0.0
-        vy = np.clip(lateral_speed, -road.VY_MAX, road.VY_MAX) * in_conv
-        y_floor = self.merged * road.MAIN_LANE_Y
-        self.y = np.clip(self.y + vy * ts, y_floor, road.LANE_WIDTH)
-        self.vy = vy
-        self.step_count = self.step_count + 1
-
-        newly_merged = ~self.merged & (self.y >= road.MAIN_LANE_Y)
-        self.merged = self.merged | newly_merged
-        self.merge_step = np.where(newly_merged, self.step_count, self.merge_step)
-        self.refresh_neighbours()
-        self.crashed = self.crashed | self._overlapping()
-        self.collided = self.collided | self.crashed.any(axis=1)
-        self.merge_failed = self.merge_failed | (~self.merged & (self.s[:, 0] >= self.conv_length))
-
-    def _overlapping(self) -> np.ndarray:
-        """``(B, N)`` bool: the vehicle overlaps its main-lane leader or follower now."""
-        hits_leader = (self.leader >= 0) & (self.gaps_to_leader() < 0.0)
-        if not hits_leader.any():
-            return hits_leader
-        hits_follower = np.zeros_like(hits_leader)
-        rows, cols = np.nonzero(hits_leader)
-        hits_follower[rows, self.leader[rows, cols]] = True
-        return hits_leader | hits_follower
+        accel = np.ascontiguousarray(accel, dtype=np.float64)
+        lateral_speed = np.ascontiguousarray(lateral_speed, dtype=np.float64)
+        if accel.shape != self.s.shape or lateral_speed.shape != self.y.shape:
+            raise ValueError(f"accel must have shape {self.s.shape} and lateral_speed "
+                             f"{self.y.shape}, got {accel.shape} and {lateral_speed.shape}")
+        _kernels.step(self.s, self.v, self.a, self.y, self.vy, self.active, self.step_count,
+                      self.conv_length, self.merged, self.collided, self.merge_failed,
+                      self.merge_step, self.leader, self.follower, self.crashed, accel,
+                      lateral_speed)
 
     def gaps_to_leader(self) -> np.ndarray:
         """``(B, N)`` bumper-to-bumper gap (m) to the main-lane leader; ``inf`` without one."""
