@@ -19,8 +19,11 @@ the sweep.
 **Checkpoints.** With ``checkpoint_dir``, each completed task (errors included) is written to
 ``<checkpoint_dir>/<key>.json`` through a temporary file and :func:`os.replace`, so a file is
 either absent or complete. A later sweep with the same tasks loads those and runs only the
-missing ones. Policies registered at run time with ``register_policy`` exist only in the process
-that registered them: use them with ``workers=1`` or ship them as a plug-in (entry point).
+missing ones; a task whose checkpoint holds an error is run again (``retry_errors=False`` keeps
+it), so a transient failure does not stick.
+
+Policies registered at run time with ``register_policy`` exist only in the process that
+registered them: use them with ``workers=1`` or ship them as a plug-in (entry point).
 """
 
 from __future__ import annotations
@@ -183,8 +186,10 @@ def _checkpoint_payload(task: Task, row: dict[str, Any]) -> bytes:
                       default=str).encode()
 
 
-def load_checkpoints(tasks: Sequence[Task], checkpoint_dir: Path) -> dict[Task, dict[str, Any]]:
-    """Rows of the tasks already completed in ``checkpoint_dir`` (unreadable files ignored)."""
+def load_checkpoints(tasks: Sequence[Task], checkpoint_dir: Path,
+                     retry_errors: bool = True) -> dict[Task, dict[str, Any]]:
+    """Rows of the tasks already completed in ``checkpoint_dir`` (unreadable files ignored;
+    with ``retry_errors``, rows holding an error count as missing: they are run again)."""
     done: dict[Task, dict[str, Any]] = {}
     checkpoint_dir = Path(checkpoint_dir)
     if not checkpoint_dir.is_dir():
@@ -195,7 +200,8 @@ def load_checkpoints(tasks: Sequence[Task], checkpoint_dir: Path) -> dict[Task, 
             payload = json.loads(path.read_text())
         except (OSError, ValueError):
             continue
-        if payload.get("version") == CHECKPOINT_VERSION and payload.get("key") == task.key:
+        if payload.get("version") == CHECKPOINT_VERSION and payload.get("key") == task.key \
+                and not (retry_errors and payload["row"].get("error")):
             done[task] = payload["row"]
     return done
 
@@ -260,6 +266,7 @@ class SweepResult:
 
 def run_sweep(tasks: Sequence[Task], *, workers: int = 1, scheduler: Any = None,
               checkpoint_dir: str | Path | None = None, progress: bool | None = None,
+              retry_errors: bool = True,
               on_row: Callable[[Task, dict[str, Any]], None] | None = None) -> SweepResult:
     """Run ``tasks`` (see the module docstring for the backends and checkpoints).
 
@@ -273,7 +280,7 @@ def run_sweep(tasks: Sequence[Task], *, workers: int = 1, scheduler: Any = None,
     if not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be a positive integer, got {workers!r}")
     ckpt = Path(checkpoint_dir) if checkpoint_dir is not None else None
-    done = load_checkpoints(tasks, ckpt) if ckpt is not None else {}
+    done = load_checkpoints(tasks, ckpt, retry_errors) if ckpt is not None else {}
     todo = [t for t in tasks if t not in done]
     resumed = len(done)
     if scheduler is not None:

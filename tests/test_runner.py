@@ -122,6 +122,16 @@ def test_an_exception_becomes_an_error_row_and_the_sweep_goes_on():
     assert run_task(Task("test-fails-on-3", "S1", 3))["error"].startswith("RuntimeError")
 
 
+def test_checkpointed_errors_are_retried_unless_asked_not_to(tmp_path):
+    register_policy("test-fails-on-3", _FailsOnSeed3, overwrite=True)
+    tasks = make_tasks(["test-fails-on-3"], ["S1"], [2, 3], SHORT)
+    assert run_sweep(tasks, checkpoint_dir=tmp_path).errors == 1
+    again = run_sweep(tasks, checkpoint_dir=tmp_path)
+    assert (again.ran, again.resumed, again.errors) == (1, 1, 1)
+    kept = run_sweep(tasks, checkpoint_dir=tmp_path, retry_errors=False)
+    assert (kept.ran, kept.resumed, kept.errors) == (0, 2, 1)
+
+
 def test_bad_input_is_rejected_with_the_valid_names():
     with pytest.raises(ValueError, match=r"unknown policy name\(s\) \['nope'\].*constant-speed"):
         runner.validate(["nope"], ["S1"])
