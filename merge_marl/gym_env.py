@@ -146,6 +146,9 @@ PERCEIVED_MV = ("s", "v", "leader_present", "leader_s", "leader_v")
 PERCEIVED_AV = ("av_s", "av_v", "av_a", "av_signal")
 _MV_ROWS = [MV_INDEX[f] for f in PERCEIVED_MV]
 _AV_ROWS = [MV_INDEX[f] for f in PERCEIVED_AV]
+#: Rows per block of the IDM evaluation: its ~100 temporaries then stay in the CPU cache
+#: (elementwise arithmetic, so the result does not depend on the block size).
+CHUNK_ROWS = 2048
 
 
 def perceive(world: World) -> tuple[np.ndarray, np.ndarray]:
@@ -281,8 +284,10 @@ class MergeVectorEnv(VectorEnv):
         self._headway, self._omega, self._horizon = self._per_env(insts)
         self._clipped = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
-        # fields-first float64 MV observations handed to mv_acceleration (contiguous columns)
-        self._perceived = np.zeros((MV_OBS_DIM, self.num_envs, self.n_slots - 1))
+        # fields-first float64 MV observations of one chunk of rows, handed to mv_acceleration
+        # (contiguous columns; fields it does not read stay zero)
+        self._perceived = np.zeros((MV_OBS_DIM, min(self.num_envs, CHUNK_ROWS),
+                                    self.n_slots - 1))
         self._mv_obs = perceive(self.world)
         self._delay.fill(self._mv_obs)
         obs = av_observations(self.world).astype(np.float32)
@@ -326,15 +331,17 @@ class MergeVectorEnv(VectorEnv):
         w = self.world
         # MVs act on what they perceived reaction_delay ago (float32 obs, as a policy sees it)
         per_mv, per_av = self._delay.push(self._mv_obs)
-        obs64 = self._perceived
-        obs64[_MV_ROWS] = per_mv
-        obs64[_AV_ROWS] = per_av[:, :, None]
-        with np.errstate(all="ignore"):  # padded slots hold far-away dummies
-            mv_acc, _, _ = mv_acceleration(obs64.transpose(1, 2, 0), self._headway,
-                                           self._omega, self._idm_params, self._rule)
         accel = np.empty((self.num_envs, self.n_slots))
         accel[:, 0] = act[:, 0]
-        accel[:, 1:] = mv_acc.astype(np.float32)  # the policy's float32 action
+        with np.errstate(all="ignore"):  # padded slots hold far-away dummies
+            for lo in range(0, self.num_envs, CHUNK_ROWS):
+                hi = min(lo + CHUNK_ROWS, self.num_envs)
+                obs64 = self._perceived[:, :hi - lo]
+                obs64[_MV_ROWS] = per_mv[:, lo:hi]
+                obs64[_AV_ROWS] = per_av[:, lo:hi, None]
+                mv_acc, _, _ = mv_acceleration(obs64.transpose(1, 2, 0), self._headway[lo:hi],
+                                               self._omega[lo:hi], self._idm_params, self._rule)
+                accel[lo:hi, 1:] = mv_acc.astype(np.float32)  # the policy's float32 action
         a_av_before = w.a[:, 0].copy()  # World.step may update in place
         merged_before = w.merged.copy()
         w.step(accel, act[:, 1])

@@ -12,6 +12,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 import merge_marl
+from merge_marl import gym_env
 from merge_marl.gym_env import PERCEIVED_AV, PERCEIVED_MV, av_env, perceive, vector_env
 from merge_marl.idm import IDMParams, mv_acceleration
 from merge_marl.observation import MV_INDEX, mv_observations
@@ -125,8 +126,10 @@ def test_gap_rule_mv_kwargs_match():
     _run_both("S1", 2, seed=5, steps=400, until_first_end=True, mv_kwargs={"rule": "gap"})
 
 
-def test_bit_identical_across_batch_sizes():
-    small, big = vector_env(3, "random"), vector_env(40, "random")
+def test_bit_identical_across_batch_sizes(monkeypatch):
+    small = vector_env(3, "random")
+    monkeypatch.setattr(gym_env, "CHUNK_ROWS", 16)  # big evaluates the IDM in blocks 16, 16, 8
+    big = vector_env(40, "random")
     o_small, _ = small.reset(seed=17)
     o_big, _ = big.reset(seed=10)  # sub-envs 7..9 of big are seeded 17..19
     rng = np.random.default_rng(0)
