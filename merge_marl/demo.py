@@ -1,32 +1,28 @@
-"""`make demo`: one real S1 episode, constant-speed AV against reactive IDM traffic."""
+"""``make demo``: the default leaderboard, printed to the terminal.
+
+S1, the paper's four AV planners (EGT, NE-MPC, SE-MPC, PGame) on the same :data:`SEEDS` seeds,
+run with ``merge-marl leaderboard`` (outputs in ``results/demo/``). A planner that fails to
+import is not dropped: its episodes are error rows, the table shows it with its error, and the
+exit code is non-zero.
+"""
 
 from __future__ import annotations
 
-import numpy as np
+import sys
 
-import merge_marl
-from merge_marl.policies.constant_speed import ConstantSpeedPolicy
-from merge_marl.policies.idm import IDMPolicy
+from merge_marl.cli import PAPER_ORDER
+from merge_marl.cli import main as cli_main
+
+SEEDS = 5
+OUT = "results/demo"
 
 
-def main() -> None:
-    env = merge_marl.parallel_env("S1")
-    obs, infos = env.reset(seed=0)
-    mvs = {a: IDMPolicy(headway=h) for a, h in zip(env.agents[1:], env.instance.headway,
-                                                   strict=True)}
-    av = ConstantSpeedPolicy()
-    for a, p in mvs.items():
-        p.reset(a, 0)
-    av.reset("av_0", 0)
-    while env.agents:
-        actions = {a: p.act(obs[a]) for a, p in mvs.items()}
-        actions["av_0"] = av.act(obs["av_0"])
-        obs, rewards, terms, truncs, infos = env.step(actions)
-    info = infos["av_0"]
-    print(f"S1 seed 0, constant-speed AV: steps={info['step']} merged={info['merged']} "
-          f"collision={info['collision']} merge_failed={info['merge_failed']} "
-          f"final MV speeds={np.round(env.world.v[0, 1:], 2).tolist()}")
+def main(argv: list[str] | None = None) -> int:
+    """Run the demo leaderboard; extra ``argv`` are passed on (e.g. ``--seeds 10``)."""
+    args = ["leaderboard", "--policies", *PAPER_ORDER, "--scenarios", "S1",
+            "--seeds", str(SEEDS), "--out", OUT, "--progress", *(argv or [])]
+    return cli_main(args)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main(sys.argv[1:]))

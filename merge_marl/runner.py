@@ -18,9 +18,10 @@ the sweep.
 
 **Checkpoints.** With ``checkpoint_dir``, each completed task (errors included) is written to
 ``<checkpoint_dir>/<key>.json`` through a temporary file and :func:`os.replace`, so a file is
-either absent or complete. A later sweep with the same tasks loads those and runs only the
-missing ones; a task whose checkpoint holds an error is run again (``retry_errors=False`` keeps
-it), so a transient failure does not stick.
+either absent or complete. A later sweep of the same tasks by the same code (:func:`code_id`:
+package version and git commit) loads those and runs only the missing ones; a task whose
+checkpoint holds an error is run again (``retry_errors=False`` keeps it), so a transient failure
+does not stick.
 
 Policies registered at run time with ``register_policy`` exist only in the process that
 registered them: use them with ``workers=1`` or ship them as a plug-in (entry point).
@@ -180,16 +181,27 @@ def write_atomic(path: Path, data: bytes) -> None:
         raise
 
 
-def _checkpoint_payload(task: Task, row: dict[str, Any]) -> bytes:
+def code_id() -> str:
+    """``<package version>+<git commit>`` (``+unknown`` outside a git checkout): checkpoints
+    written by other code are not reused (resuming is for interruptions, not for upgrades)."""
+    import merge_marl
+    from merge_marl.leaderboard import git_commit
+
+    return f"{merge_marl.__version__}+{git_commit() or 'unknown'}"
+
+
+def _checkpoint_payload(task: Task, row: dict[str, Any], code: str) -> bytes:
     # json float repr round-trips exactly; NaN/inf are written as NaN/Infinity (allow_nan)
-    return json.dumps({"version": CHECKPOINT_VERSION, "key": task.key, "row": row},
-                      default=str).encode()
+    return json.dumps({"version": CHECKPOINT_VERSION, "code": code, "key": task.key,
+                       "row": row}, default=str).encode()
 
 
-def load_checkpoints(tasks: Sequence[Task], checkpoint_dir: Path,
-                     retry_errors: bool = True) -> dict[Task, dict[str, Any]]:
-    """Rows of the tasks already completed in ``checkpoint_dir`` (unreadable files ignored;
-    with ``retry_errors``, rows holding an error count as missing: they are run again)."""
+def load_checkpoints(tasks: Sequence[Task], checkpoint_dir: Path, retry_errors: bool = True,
+                     code: str | None = None) -> dict[Task, dict[str, Any]]:
+    """Rows of the tasks already completed in ``checkpoint_dir`` by the same ``code``
+    (:func:`code_id`; unreadable files ignored; with ``retry_errors``, rows holding an error
+    count as missing: they are run again)."""
+    code = code_id() if code is None else code
     done: dict[Task, dict[str, Any]] = {}
     checkpoint_dir = Path(checkpoint_dir)
     if not checkpoint_dir.is_dir():
@@ -201,6 +213,7 @@ def load_checkpoints(tasks: Sequence[Task], checkpoint_dir: Path,
         except (OSError, ValueError):
             continue
         if payload.get("version") == CHECKPOINT_VERSION and payload.get("key") == task.key \
+                and payload.get("code") == code \
                 and not (retry_errors and payload["row"].get("error")):
             done[task] = payload["row"]
     return done
@@ -280,7 +293,8 @@ def run_sweep(tasks: Sequence[Task], *, workers: int = 1, scheduler: Any = None,
     if not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be a positive integer, got {workers!r}")
     ckpt = Path(checkpoint_dir) if checkpoint_dir is not None else None
-    done = load_checkpoints(tasks, ckpt, retry_errors) if ckpt is not None else {}
+    code = code_id() if ckpt is not None else ""
+    done = load_checkpoints(tasks, ckpt, retry_errors, code) if ckpt is not None else {}
     todo = [t for t in tasks if t not in done]
     resumed = len(done)
     if scheduler is not None:
@@ -294,7 +308,7 @@ def run_sweep(tasks: Sequence[Task], *, workers: int = 1, scheduler: Any = None,
     try:
         for task, row in stream if todo else ():
             if ckpt is not None:
-                write_atomic(ckpt / f"{task.key}.json", _checkpoint_payload(task, row))
+                write_atomic(ckpt / f"{task.key}.json", _checkpoint_payload(task, row, code))
             done[task] = row
             if on_row is not None:
                 on_row(task, row)

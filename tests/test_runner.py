@@ -91,8 +91,16 @@ def test_checkpoint_of_another_task_is_not_reused(tmp_path):
     run_sweep(a, checkpoint_dir=ckpt)
     assert run_sweep(b, checkpoint_dir=ckpt).ran == 1
     # a file whose content names another task is not trusted
-    (ckpt / f"{b[0].key}.json").write_text(json.dumps({"version": 1, "key": "x", "row": {}}))
+    path = ckpt / f"{b[0].key}.json"
+    payload = json.loads(path.read_text())
+    path.write_text(json.dumps({**payload, "key": "x"}))
     assert run_sweep(b, checkpoint_dir=ckpt).ran == 1
+    # nor is one written by other code (another version or commit)
+    payload = json.loads(path.read_text())
+    assert payload["code"] == runner.code_id()
+    path.write_text(json.dumps({**payload, "code": "0.0.0+other"}))
+    assert run_sweep(b, checkpoint_dir=ckpt).ran == 1
+    assert run_sweep(b, checkpoint_dir=ckpt).ran == 0
 
 
 class _FailsOnSeed3:
