@@ -254,3 +254,15 @@ def test_bad_input_raises_clear_errors():
         single.step(np.array([np.inf, 0.0]))
     with pytest.raises(RuntimeError, match="reset"):
         vector_env(2).step(np.zeros((2, 2)))
+
+
+def test_docs_rl_example_runs(capsys):
+    """The runnable example of docs/rl.md, at a smaller size."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "rl.md").read_text()
+    code = text.split("```python\n", 1)[1].split("```", 1)[0]
+    sized = "P, E, ITERS = 32, 8, 10"
+    assert sized in code
+    exec(compile(code.replace(sized, "P, E, ITERS = 4, 2, 2"), "docs/rl.md", "exec"), {})
+    assert capsys.readouterr().out.count("iteration") == 2
