@@ -220,18 +220,18 @@ def load_checkpoints(tasks: Sequence[Task], checkpoint_dir: Path, retry_errors: 
 
 
 # ---------------------------------------------------------------------------- backends
-def _iter_serial(tasks: Sequence[Task]):
+def _iter_serial(tasks: Sequence[Task], fn: Callable[[Task], dict[str, Any]]):
     for task in tasks:
-        yield task, run_task(task)
+        yield task, fn(task)
 
 
-def _iter_processes(tasks: Sequence[Task], workers: int):
+def _iter_processes(tasks: Sequence[Task], workers: int, fn: Callable[[Task], dict[str, Any]]):
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx) as pool:
-        futures = {pool.submit(run_task, t): t for t in tasks}
+        futures = {pool.submit(fn, t): t for t in tasks}
         try:
             for fut in as_completed(futures):
                 yield futures[fut], fut.result()
@@ -241,13 +241,13 @@ def _iter_processes(tasks: Sequence[Task], workers: int):
             raise
 
 
-def _iter_dask(tasks: Sequence[Task], scheduler: Any):
+def _iter_dask(tasks: Sequence[Task], scheduler: Any, fn: Callable[[Task], dict[str, Any]]):
     from distributed import Client, as_completed
 
     own = not isinstance(scheduler, Client)
     client = Client(scheduler, set_as_default=False) if own else scheduler
     try:
-        futures = client.map(run_task, list(tasks), pure=False)
+        futures = client.map(fn, list(tasks), pure=False)
         index = {f.key: t for f, t in zip(futures, tasks, strict=True)}
         with client.as_current():  # as_completed looks the client up; ours is not the default
             completed = as_completed(futures)
@@ -279,11 +279,13 @@ class SweepResult:
 
 def run_sweep(tasks: Sequence[Task], *, workers: int = 1, scheduler: Any = None,
               checkpoint_dir: str | Path | None = None, progress: bool | None = None,
-              retry_errors: bool = True,
+              retry_errors: bool = True, task_fn: Callable[[Task], dict[str, Any]] = run_task,
               on_row: Callable[[Task, dict[str, Any]], None] | None = None) -> SweepResult:
     """Run ``tasks`` (see the module docstring for the backends and checkpoints).
 
     ``progress``: a tqdm bar with ETA on stderr (``None``: only when stderr is a terminal).
+    ``task_fn``: what runs one task (default :func:`run_task`; must be picklable by reference,
+    i.e. a module-level function, for the process and Dask backends, and catch its errors).
     """
     from tqdm import tqdm
 
@@ -298,11 +300,11 @@ def run_sweep(tasks: Sequence[Task], *, workers: int = 1, scheduler: Any = None,
     todo = [t for t in tasks if t not in done]
     resumed = len(done)
     if scheduler is not None:
-        stream = _iter_dask(todo, scheduler)
+        stream = _iter_dask(todo, scheduler, task_fn)
     elif workers > 1 and len(todo) > 1:
-        stream = _iter_processes(todo, workers)
+        stream = _iter_processes(todo, workers, task_fn)
     else:
-        stream = _iter_serial(todo)
+        stream = _iter_serial(todo, task_fn)
     bar = tqdm(total=len(tasks), initial=resumed, unit="ep", desc="episodes", smoothing=0.1,
                disable=(None if progress is None else not progress), dynamic_ncols=True)
     try:

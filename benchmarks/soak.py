@@ -1,0 +1,105 @@
+"""Soak test: N ``random``-family episodes per registered AV policy, reporting per policy the
+episodes that raised, the episodes with a non-finite state (NaN/inf in s, v, a or y), solver
+failures (total, and episodes with any), collisions and merge failures.
+
+    python benchmarks/soak.py --episodes 1000            # every registered AV policy
+    python benchmarks/soak.py --episodes 20 --policies egt constant-speed --json soak.json
+
+Seeds 0..N-1 (every policy sees the same layouts). Exit code 1 when any episode raised or had a
+non-finite state (collisions and merge failures are outcomes, not faults).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from merge_marl.runner import Task, default_workers, episode_for, make_tasks, run_sweep
+
+
+def soak_task(task: Task) -> dict[str, Any]:
+    """One episode's soak row: ``error``, ``nonfinite`` (count of non-finite recorded state
+    values), ``solver_failures``, ``collision``, ``merge_failed``, ``merged``, ``n_mv``."""
+    row: dict[str, Any] = {"policy": task.policy, "scenario": task.scenario, "seed": task.seed}
+    try:
+        ep = episode_for(task.policy, task.scenario, task.seed, task.mv_policy, task.overrides)
+        tr, m = ep.trajectory, ep.metrics
+        row["nonfinite"] = int(sum(np.count_nonzero(~np.isfinite(np.asarray(x, dtype=float)))
+                                   for x in (tr.t, tr.s, tr.v, tr.a, tr.y)))
+        row.update(solver_failures=int(m.get("solver_failures", 0) or 0),
+                   collision=bool(m["collision"]), merge_failed=bool(m["merge_failed"]),
+                   merged=bool(m["merged"]), n_mv=len(tr.agents) - 1, error="")
+    except Exception as exc:
+        row["error"] = f"{type(exc).__name__}: {exc}"
+    return row
+
+
+def summarize(rows: Sequence[dict[str, Any]], policies: Sequence[str]) -> list[dict[str, Any]]:
+    """Per policy: episodes, exceptions (+ up to 3 distinct messages), nonfinite episodes,
+    solver failures (sum, episodes), collisions, merge failures, merged."""
+    out = []
+    for p in policies:
+        mine = [r for r in rows if r["policy"] == p]
+        ok = [r for r in mine if not r["error"]]
+        errors = list(dict.fromkeys(r["error"] for r in mine if r["error"]))
+        out.append({
+            "policy": p, "episodes": len(mine), "exceptions": len(mine) - len(ok),
+            "exception_messages": errors[:3],
+            "nonfinite_episodes": sum(1 for r in ok if r["nonfinite"]),
+            "solver_failures": sum(r["solver_failures"] for r in ok),
+            "solver_failure_episodes": sum(1 for r in ok if r["solver_failures"]),
+            "collisions": sum(r["collision"] for r in ok),
+            "merge_failures": sum(r["merge_failed"] for r in ok),
+            "merged": sum(r["merged"] for r in ok),
+        })
+    return out
+
+
+def format_report(report: Sequence[dict[str, Any]]) -> str:
+    cols = ["policy", "episodes", "exceptions", "nonfinite_episodes", "solver_failures",
+            "solver_failure_episodes", "collisions", "merge_failures", "merged"]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(str(r[c]) for c in cols) + " |" for r in report]
+    for r in report:
+        for msg in r["exception_messages"]:
+            lines.append(f"- {r['policy']}: {msg[:300]}")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from merge_marl.cli import default_av_policies
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--episodes", type=int, default=100, help="episodes per policy")
+    ap.add_argument("--policies", nargs="+", default=None,
+                    help="AV policies (default: every registered AV policy)")
+    ap.add_argument("--workers", type=int, default=default_workers())
+    ap.add_argument("--json", default=None, help="also write the report here")
+    args = ap.parse_args(argv)
+    if args.episodes < 1:
+        ap.error("--episodes must be >= 1")
+    policies = args.policies or default_av_policies()
+    tasks = make_tasks(policies, ["random"], range(args.episodes))
+    t0 = time.perf_counter()
+    res = run_sweep(tasks, workers=args.workers, task_fn=soak_task)
+    wall = time.perf_counter() - t0
+    report = summarize(res.rows, policies)
+    print(f"soak: {args.episodes} random-family episodes x {len(policies)} policies, "
+          f"{args.workers} worker(s), {wall:.1f} s wall")
+    print(format_report(report))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"episodes_per_policy": args.episodes, "wall_s": wall, "report": report},
+                      fh, indent=2)
+    bad = any(r["exceptions"] or r["nonfinite_episodes"] for r in report)
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
