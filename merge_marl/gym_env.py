@@ -215,11 +215,16 @@ class MergeVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int, scenario: str | AnyScenario | dict = "S1",
                  max_cycles: int = 300, mv_kwargs: dict[str, Any] | None = None,
-                 **overrides: Any) -> None:
+                 mv_policy: str = "idm", **overrides: Any) -> None:
         """``num_envs`` sub-envs of ``scenario`` (with field ``overrides``); ``max_cycles``
         caps an episode's steps; ``mv_kwargs`` are the IDM MVs' keyword arguments
         (as for :class:`merge_marl.policies.idm.IDMPolicy`: ``rule``, ``params``, ``omega``,
-        IDM parameter overrides; the headway always comes from the scenario instance)."""
+        IDM parameter overrides; the headway always comes from the scenario instance).
+        ``mv_policy`` must be ``"idm"``: the batched path is the IDM's (use :func:`av_env` for
+        any other registered MV policy)."""
+        if mv_policy != "idm":
+            raise ValueError(f"vector_env drives MVs with the batched IDM only (mv_policy='idm'),"
+                             f" got {mv_policy!r}; av_env accepts any registered MV policy")
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) \
                 or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")

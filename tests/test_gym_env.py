@@ -234,6 +234,8 @@ def test_bad_input_raises_clear_errors():
         vector_env(2, mv_kwargs={"headway": 1.0})
     with pytest.raises(ValueError, match="rule"):
         vector_env(2, mv_kwargs={"rule": "nope"})
+    with pytest.raises(ValueError, match="batched IDM only"):
+        vector_env(2, mv_policy="constant-speed")
     with pytest.raises(ValueError, match="role"):
         av_env(mv_policy="constant-speed")
     with pytest.raises(UnknownPolicyError, match="no-such"):
