@@ -168,3 +168,32 @@ def test_write_atomic_replaces_whole_files(tmp_path):
     runner.write_atomic(p, b"one")
     runner.write_atomic(p, b"two")
     assert p.read_bytes() == b"two" and [x.name for x in p.parent.iterdir()] == ["f.json"]
+
+
+def _load_benchmark(name: str):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_soak_reports_exceptions_and_outcomes(tmp_path, capsys):
+    soak = _load_benchmark("soak")
+    register_policy("test-fails-on-3", _FailsOnSeed3, overwrite=True)
+    out = tmp_path / "soak.json"
+    code = soak.main(["--episodes", "4", "--policies", "constant-speed", "test-fails-on-3",
+                      "--workers", "1", "--json", str(out)])
+    assert code == 1  # an episode raised
+    report = {r["policy"]: r for r in json.loads(out.read_text())["report"]}
+    cs, bad = report["constant-speed"], report["test-fails-on-3"]
+    assert (cs["episodes"], cs["exceptions"], cs["nonfinite_episodes"]) == (4, 0, 0)
+    assert (bad["exceptions"], bad["exception_messages"]) == (1, ["RuntimeError: boom on seed 3"])
+    # collisions agree with the metric suite on the same random-family seeds
+    ref = run_sweep(make_tasks(["constant-speed"], ["random"], range(4))).frame()
+    assert cs["collisions"] == int(ref["collision"].sum())
+    assert cs["merged"] == int(ref["merged"].sum())
+    assert "| constant-speed | 4 | 0 | 0 |" in capsys.readouterr().out
