@@ -19,17 +19,22 @@ written generically as ``a_k p_k + b_k v_k + eps_k >= c_k`` with ``a, b, c`` par
 NumPy (this keeps the problem DPP: a parameter only ever multiplies a variable)::
 
     Merge: p_k - p^_k >= L + s0 + T_h v^_k          where the opponent is in the conflict zone
-    Yield: p^_k - p_k >= L + s0 + T_h v_k            where the opponent is in the conflict zone
-           p_k <= 0                                  while the opponent has not passed the merge
-                                                     point (only while the AV is upstream of it)
-    Leader (both branches, when given): p^l_k - p_k >= L + s0 + T_h v_k   where the leader is
-                                                     in the conflict zone
+    Yield: "follow" the opponent (below)
+    Leader (both branches, when given): "follow" the leader
+
+    follow x^ (AV upstream, s < 0):   p_k <= 0                 while x^_k < 0 (not yet past the
+                                                               merge point)
+                                      x^_k - p_k >= L + s0 + T_h v_k   once x^_k >= 0
+    follow x^ (AV in the convergence area, s >= 0): the gap row where x^ is ahead of the AV's
+        constant-speed position by at least the gap (``x^_k >= p^cs_k + L + s0 + T_h v``)
 
 ``L = VEHICLE_LENGTH`` (5 m) is the centre distance of touching cars; ``s0 = 2`` m and
 ``T_h = 1`` s (chosen: IDM's ``s0`` and a 1 s headway). A main-road vehicle is *in the conflict
 zone* at step k when its predicted position is at least ``-zone`` (``zone = 10`` m before the
 merge point): from there on it can be beside, ahead of or behind the AV in the main lane; further
-upstream the projected gap to an AV still on the ramp carries no risk.
+upstream the projected gap to an AV still on the ramp carries no risk. In the convergence area
+the AV drives beside the main lane, so a merging AV is constrained only by an opponent behind its
+constant-speed position ``p^cs_k = s + v k Ts``; the lateral move itself is gated by the planner.
 
 Cost: ``sum_k w_v (v_k - v_ref)^2 + w_u u_k^2 + w_j (u_k - u_{k-1})^2 + rho eps_k^2`` with
 ``w_v = 1, w_u = 1, w_j = 5, rho = 1e4`` (BASELINES.md's starting weights).
@@ -171,7 +176,7 @@ class LongitudinalMPC:
             raise ValueError(f"{name} contains NaN or inf")
         return x
 
-    def soft_rows(self, s: float, branch: str, opp_s=None, opp_v=None, leader_s=None,
+    def soft_rows(self, s: float, v: float, branch: str, opp_s=None, opp_v=None, leader_s=None,
                   leader_v=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The ``(a, b, c)`` coefficient arrays ``(3, N)`` of the soft rows for this state."""
         N = self.horizon
@@ -186,22 +191,33 @@ class LongitudinalMPC:
             raise ValueError("give both opp_s and opp_v, or neither")
         if (leader_s is None) != (leader_v is None):
             raise ValueError("give both leader_s and leader_v, or neither")
+        p_cs = s + max(v, 0.0) * road.TS * np.arange(1, N + 1)  # the AV at constant speed
+
+        def follow(ps: np.ndarray, row: int) -> None:
+            # stay behind ps: upstream, hold at the merge point until it has passed it, then
+            # keep the gap; in the convergence area, keep the gap where it is ahead of p_cs
+            if s < 0.0:
+                on = ps >= 0.0
+                a[1] = np.minimum(a[1], -(ps < 0.0).astype(float))   # p_k <= 0
+            else:
+                on = ps >= p_cs + gap0 + th * max(v, 0.0)
+            on = on.astype(float)
+            a[row], b[row] = -on, -th * on
+            c[row] = on * (gap0 - ps)
+
         if opp_s is not None:
             ps, vs = opp_s[1:], opp_v[1:]
-            in_zone = (ps >= -self.zone).astype(float)
             if branch == "merge":
-                a[0] = in_zone
-                c[0] = in_zone * (ps + gap0 + th * vs)
+                on = ps >= -self.zone
+                if s >= 0.0:  # beside the main lane: only an opponent behind constrains
+                    on &= ps <= p_cs
+                on = on.astype(float)
+                a[0] = on
+                c[0] = on * (ps + gap0 + th * vs)
             else:
-                a[0], b[0] = -in_zone, -th * in_zone
-                c[0] = in_zone * (gap0 - ps)
-                if s < 0.0:  # hold at the merge point until the opponent has passed it
-                    hold = (ps < 0.0).astype(float)
-                    a[1] = -hold
+                follow(ps, 0)
         if leader_s is not None:
-            lead_zone = (leader_s[1:] >= -self.zone).astype(float)
-            a[2], b[2] = -lead_zone, -th * lead_zone
-            c[2] = lead_zone * (gap0 - leader_s[1:])
+            follow(leader_s[1:], 2)
         return a, b, c
 
     # ------------------------------------------------------------------ solve
@@ -218,7 +234,7 @@ class LongitudinalMPC:
         for name, val in (("s", s), ("v", v), ("a_prev", a_prev), ("v_ref", v_ref)):
             if not math.isfinite(val):
                 raise ValueError(f"{name} must be finite, got {val!r}")
-        a, b, c = self.soft_rows(s, branch, opp_s, opp_v, leader_s, leader_v)
+        a, b, c = self.soft_rows(s, v, branch, opp_s, opp_v, leader_s, leader_v)
         v0 = max(float(v), 0.0)
         self._p0.value = float(s)
         self._v0.value = v0

@@ -70,13 +70,14 @@ def test_random_feasible_states_meet_bounds_and_gaps(mpc):
         assert r.ok, (s, v, a_prev, v_ref, branch, r.status)
         check_trajectory(mpc, r, s, v, a_prev)
         ps, vs = opp[0][1:], opp[1][1:]
-        zone = ps >= -mpc.zone
-        if branch == "merge":
+        # every soft row (gap, hold line) holds up to the reported slack
+        a, b, c = mpc.soft_rows(s, v, branch, *opp)
+        assert np.all(a * r.p[1:] + b * r.v[1:] + r.max_slack >= c - TOL)
+        if branch == "merge":  # the merge row, written out
+            zone = ps >= -mpc.zone if s < 0 else (ps >= -mpc.zone) & (ps <= s + v * 0.1 *
+                                                                      np.arange(1, 31))
             slack = r.p[1:] - ps - (GAP0 + mpc.time_headway * vs)
-        else:
-            slack = ps - r.p[1:] - (GAP0 + mpc.time_headway * r.v[1:])
-        # the soft gap holds up to the reported slack, which is bounded by eps_max
-        assert np.all(slack[zone] >= -r.max_slack - TOL)
+            assert np.all(slack[zone] >= -r.max_slack - TOL)
         assert r.max_slack <= mpc.eps_max + TOL
 
 

@@ -1,0 +1,262 @@
+"""NE-MPC: a static 2x2 Nash game each behaviour step, tracked by the shared MPC.
+
+Source: L. Zhang, S. Han, S. Grammatico, "An Efficient Game-Theoretic Planner for Automated Lane
+Merging with Multi-Modal Behavior Understanding", arXiv 2311.14916 (later "Automated Lane
+Merging via Game Theory and Branch MPC"). Formulation as in BASELINES.md:
+
+* opponent: the MV immediately behind the AV in the priority queue
+  (:class:`merge_marl.priority.PriorityQueue`, the same as EGT's); the AV's main-road leader is
+  the vehicle immediately ahead of it in that queue;
+* each behaviour step: the four joint actions forward-simulated for 3 s
+  (:func:`merge_marl.forward_sim.simulate_joint`), the MV scored with its *nominal* style
+  (``beta = 0.5``, no online estimation, no memory between games);
+* pure Nash equilibria by enumeration, ties by least social cost; if none, the closed-form 2x2
+  mixed equilibrium, Merge iff P(AV Merge) > 0.5 (:func:`merge_marl.equilibria.nash_decision`);
+* the chosen branch of the shared longitudinal QP (:class:`merge_marl.mpc.LongitudinalMPC`) with
+  the opponent's forward-simulated trajectory of the equilibrium cell as its prediction gives
+  the acceleration. If that QP is infeasible (the game's costs cannot see that, e.g. Merge in
+  front of an MV that keeps accelerating), the other branch is solved against the same MV
+  reply; if both fail, the MPC's fallback. ``solver_failures`` counts every failed QP solve.
+
+Numbers chosen here (the source gives none in readable form): behaviour and MPC re-solve every
+``decision_every = 5`` steps (2 Hz; the MPC plan's controls are applied open loop in between,
+which keeps the average cost per env step well under 1 ms); AV desired speed ``v_des = 12`` m/s;
+MPC horizon 30 steps (3 s). Shared merge-phase logic of every baseline (:class:`BasePlanner`):
+
+* lateral motion: the AV moves toward the main lane at ``VY_MAX`` once it is in the convergence
+  area and :func:`lateral_gap_ok` holds (every observed MV, predicted at constant speed over the
+  1.2 s lane change, stays at least ``s0 + 0.5 v_av`` ahead or ``s0 + 0.8 v_mv`` behind,
+  bumper to bumper, ``s0 = 2`` m); otherwise it holds (or backs off, if partly across);
+* end of the convergence area: the command is capped by the braking that stops the AV 5 m
+  before the end (``-v^2 / (2 (remaining - 5))``), so a blocked AV waits instead of failing;
+* after the merge: IDM car-following (``v0 = v_des``, 1 s headway) behind the nearest MV ahead;
+* any exception inside the planner: the MPC's fallback (comfortable braking), counted in
+  ``solver_failures``; ``act`` never raises.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from merge_marl import road
+from merge_marl.equilibria import nash_decision
+from merge_marl.forward_sim import simulate_joint
+from merge_marl.idm import IDMParams, idm_acceleration
+from merge_marl.mpc import U_MAX, U_MIN, LongitudinalMPC, MPCResult
+from merge_marl.priority import Observed, PriorityQueue, arrival_times, unpack_av_obs
+
+LANE_CHANGE_TIME = road.MAIN_LANE_Y / road.VY_MAX   # s, ~1.17
+_AV_IDM = IDMParams(v0=12.0, a_max=U_MAX, b=2.0, s0=2.0)
+
+
+def lateral_gap_ok(o: Observed, s0: float = 2.0, t_ahead: float = 0.5,
+                   t_behind: float = 0.8) -> bool:
+    """True when the AV can move into the main lane now: every observed MV, predicted at
+    constant speed at t = 0, 0.6 and 1.2 s, is at least ``s0 + t_ahead v_av`` m ahead or
+    ``s0 + t_behind v_mv`` m behind the AV (bumper to bumper, AV at constant speed too)."""
+    if len(o.ids) == 0:
+        return True
+    for t in (0.0, 0.6, 1.2):
+        d = (o.mv_s + o.mv_v * t) - (o.s + o.v * t)          # > 0: the MV is ahead
+        ahead = d >= 0
+        gap = np.abs(d) - road.VEHICLE_LENGTH
+        need = np.where(ahead, s0 + t_ahead * o.v, s0 + t_behind * o.mv_v)
+        if np.any(gap < need):
+            return False
+    return True
+
+
+def queue_neighbours(queue: PriorityQueue, o: Observed) -> tuple[int | None, int | None]:
+    """``(opponent, leader)`` MV indices: the MV right behind the AV in the queue and the one
+    right ahead of it (None when absent)."""
+    opp = queue.opponent(o)
+    order = queue.order(o)
+    i = order.index("av_0")
+    leader = int(order[i - 1].split("_")[1]) if i > 0 else None
+    return opp, leader
+
+
+class BasePlanner:
+    """Shared glue of the baselines: queue, lateral motion, end-of-lane cap, after-merge IDM,
+    decision period with the plan applied in between, fault containment. Subclasses implement
+    :meth:`decide` returning ``(plan (accelerations from now, m/s^2), decision dict)``."""
+
+    role = "av"
+    description = ""
+
+    def __init__(self, decision_every: int = 5, v_des: float = 12.0) -> None:
+        if not isinstance(decision_every, int) or decision_every < 1:
+            raise ValueError(f"decision_every must be a positive integer, got {decision_every!r}")
+        if not (math.isfinite(v_des) and v_des > 0):
+            raise ValueError(f"v_des must be a positive finite speed, got {v_des!r}")
+        self.decision_every = decision_every
+        self.v_des = float(v_des)
+        self.queue = PriorityQueue()
+        self.last_decision: dict[str, Any] = {}
+        self._failures = 0
+        self._plan: np.ndarray = np.zeros(0)
+        self._k = 0
+        self._step = 0
+        self._mpc_built_failures = 0
+
+    # -------------------------------------------------------------- policy protocol
+    def reset(self, agent: str, seed: int | None = None) -> None:
+        if agent != "av_0":
+            raise ValueError(f"{type(self).__name__} drives the AV (av_0), not {agent!r}")
+        self.queue.reset()
+        self._failures = 0
+        self._plan = np.zeros(0)
+        self._k = 0
+        self._step = 0
+        self._decision: dict[str, Any] = {"decision": "none", "opponent": None}
+        self.last_decision = self._record(self._decision)
+        self._reset_state()
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        try:
+            o = unpack_av_obs(obs)
+            accel, vy = self._act(o)
+        except Exception as exc:  # never crash an episode: brake comfortably, count it
+            self._failures += 1
+            a_prev = float(obs[2]) if np.isfinite(obs[2]) else 0.0
+            accel, vy = self._mpc_fallback(a_prev), 0.0
+            self._decision = {"decision": "fallback", "opponent": None, "error": repr(exc)}
+        self._step += 1
+        self.last_decision = self._record(self._decision)
+        return np.array([accel, vy], dtype=np.float32)
+
+    # -------------------------------------------------------------- shared logic
+    def _reset_state(self) -> None:
+        """Subclass hook: per-episode state."""
+
+    def _solver_failures(self) -> int:
+        return self._failures
+
+    def _record(self, d: dict[str, Any]) -> dict[str, Any]:
+        out = dict(d)
+        out["solver_failures"] = self._solver_failures()
+        return out
+
+    def _mpc_fallback(self, a_prev: float) -> float:
+        a_prev = float(np.clip(a_prev, U_MIN, U_MAX))
+        return float(np.clip(-2.0, a_prev - 0.3, a_prev + 0.3))
+
+    def _act(self, o: Observed) -> tuple[float, float]:
+        if o.merged:
+            self._decision = {"decision": "merged", "opponent": None}
+            return self._follow(o), (road.VY_MAX if o.y < road.LANE_WIDTH else 0.0)
+        if self._k >= len(self._plan) or self._step % self.decision_every == 0:
+            self._plan, self._decision = self.decide(o)
+            self._k = 0
+        accel = float(self._plan[self._k]) if self._k < len(self._plan) else \
+            self._mpc_fallback(o.a)
+        self._k += 1
+        if o.s >= 0.0:
+            room = o.conv_remaining - 5.0
+            cap = -o.v * o.v / (2.0 * room) if room > 0.5 else U_MIN
+            accel = max(min(accel, cap), U_MIN)
+        vy = 0.0
+        if o.s >= 0.0:
+            vy = road.VY_MAX if lateral_gap_ok(o) else (-road.VY_MAX if o.y > 0 else 0.0)
+        return float(np.clip(accel, U_MIN, U_MAX)), vy
+
+    def _follow(self, o: Observed) -> float:
+        ahead = o.mv_s > o.s
+        p = IDMParams(v0=self.v_des, a_max=U_MAX, b=2.0, s0=2.0)
+        if ahead.any():
+            j = np.argmin(np.where(ahead, o.mv_s, np.inf))
+            a = idm_acceleration(o.v, o.mv_s[j] - o.s - road.VEHICLE_LENGTH, o.v - o.mv_v[j],
+                                 1.0, p)
+        else:
+            a = idm_acceleration(o.v, np.inf, 0.0, 1.0, p)
+        return float(np.clip(a, U_MIN, U_MAX))
+
+    def _mv_state(self, o: Observed, mv: int | None) -> tuple[float, float, float] | None:
+        if mv is None:
+            return None
+        j = int(np.flatnonzero(o.ids == mv)[0])
+        return float(o.mv_s[j]), float(o.mv_v[j]), float(o.mv_a[j])
+
+    def decide(self, o: Observed) -> tuple[np.ndarray, dict[str, Any]]:
+        raise NotImplementedError
+
+
+def plan_from(result: MPCResult, fallback: float, length: int) -> np.ndarray:
+    """The controls to apply from now: the QP's first ``length``, or the fallback held."""
+    if result.ok:
+        return np.asarray(result.u[:length], dtype=float)
+    return np.full(1, fallback)
+
+
+def constant_speed(s: float, v: float, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """Constant-speed prediction ``(s_k, v_k)``, ``k = 0..horizon``."""
+    k = np.arange(horizon + 1)
+    return s + v * road.TS * k, np.full(horizon + 1, v)
+
+
+class NEMPCPolicy(BasePlanner):
+    """NE-MPC baseline: per-step static Nash game (nominal MV style), chosen branch by the MPC.
+
+    See the module docstring for the formulation, source and every chosen number.
+    """
+
+    description = "static 2x2 Nash game each step (nominal MV style) + branch MPC (CVXPY/Clarabel)"
+
+    def __init__(self, decision_every: int = 5, v_des: float = 12.0, beta_nominal: float = 0.5,
+                 horizon: int = 30) -> None:
+        super().__init__(decision_every, v_des)
+        if not 0.0 <= beta_nominal <= 1.0:
+            raise ValueError(f"beta_nominal must be in [0, 1], got {beta_nominal!r}")
+        self.beta_nominal = beta_nominal
+        self.mpc = LongitudinalMPC(horizon=horizon)
+
+    def _solver_failures(self) -> int:
+        return self._failures + self.mpc.solver_failures
+
+    def _reset_state(self) -> None:
+        self.mpc.solver_failures = 0
+
+    def _mpc_fallback(self, a_prev: float) -> float:
+        return self.mpc.fallback(a_prev)
+
+    def decide(self, o: Observed) -> tuple[np.ndarray, dict[str, Any]]:
+        N = self.mpc.horizon
+        opp, leader = queue_neighbours(self.queue, o)
+        lead = self._mv_state(o, leader)
+        lead_pred = constant_speed(lead[0], lead[1], N) if lead else (None, None)
+        mv = self._mv_state(o, opp)
+        if mv is None:
+            res = self.mpc.solve(o.s, o.v, o.a, self.v_des, "merge", None, None, *lead_pred)
+            return plan_from(res, self.mpc.fallback(o.a), self.decision_every), {
+                "decision": "merge", "opponent": None, "mpc_ok": res.ok}
+        roll = simulate_joint(o.s, o.v, o.a, *mv, leader_s=lead[0] if lead else None,
+                              leader_v=lead[1] if lead else None, v_des=self.v_des, steps=N)
+        C_av, C_mv = roll.c_av(), roll.c_mv(self.beta_nominal)
+        eq = nash_decision(C_av, C_mv)
+        branch = "merge" if eq["merge"] else "yield"
+        i = 1 if eq["merge"] else 0
+        if eq["cell"] is not None:
+            j = eq["cell"][1]
+        else:  # mixed: the MV's more likely reply
+            j = 0 if eq.get("q", 0.5) >= 0.5 else 1
+        res = self.mpc.solve(o.s, o.v, o.a, self.v_des, branch, roll.mv_s[i, j], roll.mv_v[i, j],
+                             *lead_pred)
+        chosen = branch
+        if not res.ok:
+            # the equilibrium's branch has no feasible plan (the game's cost model cannot see
+            # that): take the other branch against that cell's MV reply before braking blindly
+            branch = "yield" if branch == "merge" else "merge"
+            i = 1 - i
+            res = self.mpc.solve(o.s, o.v, o.a, self.v_des, branch, roll.mv_s[i, j],
+                                 roll.mv_v[i, j], *lead_pred)
+        if branch == "yield":
+            self.queue.yield_to(opp)
+        t_av, _ = arrival_times(o)
+        return plan_from(res, self.mpc.fallback(o.a), self.decision_every), {
+            "decision": branch, "opponent": f"mv_{opp}", "equilibrium": eq["kind"],
+            "cell": str(eq["cell"]) if eq["cell"] is not None else "none",
+            "p_merge": eq["p_merge"], "equilibrium_branch": chosen, "mpc_ok": res.ok,
+            "t_av": t_av}
