@@ -43,6 +43,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
+from numba import njit
 
 from merge_marl import road
 from merge_marl.idm import mv_acceleration
@@ -144,11 +145,106 @@ def av_env(scenario: str | AnyScenario | dict = "S1", mv_policy: str = "idm",
 #: tests check that ``mv_acceleration`` ignores every other field).
 PERCEIVED_MV = ("s", "v", "leader_present", "leader_s", "leader_v")
 PERCEIVED_AV = ("av_s", "av_v", "av_a", "av_signal")
-_MV_ROWS = [MV_INDEX[f] for f in PERCEIVED_MV]
-_AV_ROWS = [MV_INDEX[f] for f in PERCEIVED_AV]
+_MV_ROWS = np.array([MV_INDEX[f] for f in PERCEIVED_MV])
+_AV_ROWS = np.array([MV_INDEX[f] for f in PERCEIVED_AV])
 #: Rows per block of the IDM evaluation: its ~100 temporaries then stay in the CPU cache
 #: (elementwise arithmetic, so the result does not depend on the block size).
 CHUNK_ROWS = 2048
+
+
+# Compiled loops of the vector env's own per-step work (the physics and the IDM are the shared
+# implementations). Constants are arguments, not globals: Numba's on-disk cache would not see a
+# change of a constant defined in another module.
+
+@njit(cache=True)
+def _perceive_kernel(s, v, a, merged, leader, per_mv, per_av):  # pragma: no cover - compiled
+    """Fill ``per_mv`` (PERCEIVED_MV, B, N-1) and ``per_av`` (PERCEIVED_AV, B) (float32)."""
+    B, N = s.shape
+    for b in range(B):
+        for i in range(1, N):
+            k = i - 1
+            per_mv[0, b, k] = s[b, i]
+            per_mv[1, b, k] = v[b, i]
+            j = leader[b, i]
+            if j >= 0:
+                per_mv[2, b, k] = 1.0
+                per_mv[3, b, k] = s[b, j]
+                per_mv[4, b, k] = v[b, j]
+            else:
+                per_mv[2, b, k] = 0.0
+                per_mv[3, b, k] = 0.0
+                per_mv[4, b, k] = 0.0
+        per_av[0, b] = s[b, 0]
+        per_av[1, b] = v[b, 0]
+        per_av[2, b] = a[b, 0]
+        per_av[3, b] = 0.0 if merged[b] else 1.0
+
+
+@njit(cache=True)
+def _unpack_kernel(per_mv, per_av, lo, hi, mv_rows, av_rows, out):  # pragma: no cover
+    """Rows ``lo:hi`` of the delayed perception into the fields-first float64 ``out``."""
+    M = per_mv.shape[2]
+    for f in range(mv_rows.shape[0]):
+        r = mv_rows[f]
+        for b in range(lo, hi):
+            for k in range(M):
+                out[r, b - lo, k] = per_mv[f, b, k]
+    for f in range(av_rows.shape[0]):
+        r = av_rows[f]
+        for b in range(lo, hi):
+            x = per_av[f, b]
+            for k in range(M):
+                out[r, b - lo, k] = x
+
+
+@njit(cache=True)
+def _clip_kernel(act, low, high, out, clipped):  # pragma: no cover - compiled
+    """Clip ``act`` (B, 2) into ``out``, flag rows with a value outside the box; return the
+    first row holding a non-finite value (-1: none), before writing anything else."""
+    B, K = act.shape
+    for b in range(B):
+        for k in range(K):
+            if not np.isfinite(act[b, k]):
+                return b
+    for b in range(B):
+        c = False
+        for k in range(K):
+            x = act[b, k]
+            if x < low[k] or x > high[k]:
+                c = True
+            out[b, k] = min(max(x, low[k]), high[k])
+        clipped[b] = c
+    return -1
+
+
+@njit(cache=True)
+def _outcome_kernel(consts, v, a, a_before, merged_before, merged, crashed, collided,
+                    merge_failed, step_count, horizon, resetting, reward, terminated,
+                    truncated):  # pragma: no cover - compiled
+    """The PettingZoo env's AV reward and episode flags per row, in its order of operations;
+    rows ``resetting`` (NEXT_STEP autoreset) get reward 0 and no flags."""
+    ts, w_progress, w_jerk, r_collision, r_merged, r_failed = (
+        consts[0], consts[1], consts[2], consts[3], consts[4], consts[5])
+    for b in range(v.shape[0]):
+        if resetting[b]:
+            reward[b] = 0.0
+            terminated[b] = False
+            truncated[b] = False
+            continue
+        jerk = (a[b, 0] - a_before[b]) / ts
+        r = w_progress * v[b, 0] * ts - w_jerk * (jerk * jerk) * ts
+        r = r + r_collision * (1.0 if crashed[b, 0] else 0.0)
+        if merged[b] and not merged_before[b]:
+            r = r + r_merged
+        if merge_failed[b]:
+            r = r + r_failed
+        reward[b] = r
+        term = collided[b] or merge_failed[b]
+        terminated[b] = term
+        truncated[b] = (not term) and step_count[b] >= horizon[b]
+
+
+_REWARD_CONSTS = np.array([road.TS, W_PROGRESS, W_JERK, R_COLLISION, R_MERGED, R_MERGE_FAILED])
 
 
 def perceive(world: World) -> tuple[np.ndarray, np.ndarray]:
@@ -156,24 +252,12 @@ def perceive(world: World) -> tuple[np.ndarray, np.ndarray]:
     ``(len(PERCEIVED_MV), B, N - 1)`` per MV and ``(len(PERCEIVED_AV), B)`` about the AV.
 
     Equals the corresponding entries of :func:`merge_marl.observation.mv_observations` (cast
-    to float32); built without the other fields and without strided writes, because this is
-    the vector env's hot path.
+    to float32); built without the other fields, because this is the vector env's hot path.
     """
     B, N = world.s.shape
     per_mv = np.empty((len(PERCEIVED_MV), B, N - 1), dtype=np.float32)
-    per_mv[0] = world.s[:, 1:]
-    per_mv[1] = world.v[:, 1:]
-    leader = world.leader[:, 1:]
-    present = leader >= 0
-    flat = np.maximum(leader, 0) + (np.arange(B) * N)[:, None]
-    per_mv[2] = present
-    np.multiply(world.s.ravel().take(flat), present, out=per_mv[3], casting="same_kind")
-    np.multiply(world.v.ravel().take(flat), present, out=per_mv[4], casting="same_kind")
     per_av = np.empty((len(PERCEIVED_AV), B), dtype=np.float32)
-    per_av[0] = world.s[:, 0]
-    per_av[1] = world.v[:, 0]
-    per_av[2] = world.a[:, 0]
-    per_av[3] = ~world.merged
+    _perceive_kernel(world.s, world.v, world.a, world.merged, world.leader, per_mv, per_av)
     return per_mv, per_av
 
 
@@ -321,12 +405,14 @@ class MergeVectorEnv(VectorEnv):
         if act.shape != (self.num_envs, 2):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2) = (num_envs, "
                              f"[accel, lateral speed]), got {act.shape}")
-        bad = ~np.isfinite(act).all(axis=1)
-        if bad.any():
-            raise ValueError(f"non-finite AV action in sub-env(s) {np.flatnonzero(bad).tolist()}")
-        low, high = self.single_action_space.low, self.single_action_space.high
-        clipped = ((act < low) | (act > high)).any(axis=1)
-        return np.clip(act, low, high), clipped
+        low = self.single_action_space.low.astype(np.float64)
+        high = self.single_action_space.high.astype(np.float64)
+        out = np.empty_like(act)
+        clipped = np.empty(self.num_envs, dtype=bool)
+        if _clip_kernel(act, low, high, out, clipped) >= 0:
+            bad = np.flatnonzero(~np.isfinite(act).all(axis=1)).tolist()
+            raise ValueError(f"non-finite AV action in sub-env(s) {bad}")
+        return out, clipped
 
     def step(self, actions: Any):
         """Step every sub-env with its AV action ``actions[i] = [accel, lateral speed]``."""
@@ -342,8 +428,7 @@ class MergeVectorEnv(VectorEnv):
             for lo in range(0, self.num_envs, CHUNK_ROWS):
                 hi = min(lo + CHUNK_ROWS, self.num_envs)
                 obs64 = self._perceived[:, :hi - lo]
-                obs64[_MV_ROWS] = per_mv[:, lo:hi]
-                obs64[_AV_ROWS] = per_av[:, lo:hi, None]
+                _unpack_kernel(per_mv, per_av, lo, hi, _MV_ROWS, _AV_ROWS, obs64)
                 mv_acc, _, _ = mv_acceleration(obs64.transpose(1, 2, 0), self._headway[lo:hi],
                                                self._omega[lo:hi], self._idm_params, self._rule)
                 accel[lo:hi, 1:] = mv_acc.astype(np.float32)  # the policy's float32 action
@@ -351,22 +436,18 @@ class MergeVectorEnv(VectorEnv):
         merged_before = w.merged.copy()
         w.step(accel, act[:, 1])
 
-        # the PettingZoo env's AV reward, same operations in the same order
-        jerk = (w.a[:, 0] - a_av_before) / road.TS
-        reward = W_PROGRESS * w.v[:, 0] * road.TS - W_JERK * jerk ** 2 * road.TS
-        reward = reward + R_COLLISION * w.crashed[:, 0]
-        reward = np.where(w.merged & ~merged_before, reward + R_MERGED, reward)
-        reward = np.where(w.merge_failed, reward + R_MERGE_FAILED, reward)
-        terminated = w.done()
-        truncated = ~terminated & (w.step_count >= self._horizon)
+        resetting = self._autoreset
+        reward = np.empty(self.num_envs)
+        terminated = np.empty(self.num_envs, dtype=bool)
+        truncated = np.empty(self.num_envs, dtype=bool)
+        _outcome_kernel(_REWARD_CONSTS, w.v, w.a, a_av_before, merged_before, w.merged,
+                        w.crashed, w.collided, w.merge_failed, w.step_count, self._horizon,
+                        resetting, reward, terminated, truncated)
         self._clipped += clipped
 
-        rows = np.flatnonzero(self._autoreset)
+        rows = np.flatnonzero(resetting)
         if rows.size:  # NEXT_STEP autoreset: these rows ended last step, their action is ignored
             self._reset_rows(rows)
-            reward[rows] = 0.0
-            terminated[rows] = False
-            truncated[rows] = False
         self._autoreset = terminated | truncated
         self._mv_obs = perceive(w)
         if rows.size:
