@@ -38,8 +38,12 @@ from collections import deque
 import numpy as np
 
 from merge_marl import games, road
+from merge_marl.idm import IDMParams, idm_acceleration
 from merge_marl.policies.style import StyleEstimator
 from merge_marl.priority import Observed, PriorityQueue, arrival_times, unpack_av_obs
+
+#: Range of MV time headways (s) the estimator's observation model allows.
+HEADWAY_RANGE = (0.5, 3.0)
 
 
 class EGTPolicy:
@@ -52,18 +56,19 @@ class EGTPolicy:
     def __init__(self, omega: float = 0.5, T: float = games.SAFE_HEADWAY, h: float = 1.0,
                  H: float = 5.0, planner_period: float = 0.2, probe_accel: float = 0.5,
                  reaction_delay: float = 0.5, v_des: float = 12.0, mpc_horizon: int = 30,
-                 accel_band: float = 0.1, confirm: int = 2) -> None:
+                 accel_band: float = 0.1, confirm: int = 2, tau_yield: float = 1.0) -> None:
         """``omega``: the AV's own style; ``T`` (s): the game's safe headway; ``h``, ``H``,
         ``planner_period`` (s): decision period, conflict horizon, planner period;
         ``probe_accel`` (m/s^2): the proactive test's minimum acceleration; ``reaction_delay``
         (s): the MV reaction time the estimator assumes; ``v_des`` (m/s): the MPC's reference
-        speed; ``mpc_horizon`` (steps); ``accel_band``, ``confirm``: estimator guards."""
+        speed; ``mpc_horizon`` (steps); ``accel_band``, ``confirm``: estimator guards;
+        ``tau_yield`` (s): time constant of the yield legibility term (see :meth:`_law`)."""
         for name, val, lo, hi in (("omega", omega, 0.0, 1.0), ("T", T, 0.0, 10.0),
                                   ("h", h, 0.0, 30.0), ("H", H, 0.0, 60.0),
                                   ("planner_period", planner_period, 0.0, 10.0),
                                   ("probe_accel", probe_accel, -1e-12, road.A_MAX),
                                   ("reaction_delay", reaction_delay, -1e-12, 5.0),
-                                  ("v_des", v_des, 0.0, 60.0)):
+                                  ("v_des", v_des, 0.0, 60.0), ("tau_yield", tau_yield, 0.0, 10.0)):
             if not (isinstance(val, int | float) and np.isfinite(val) and lo < val <= hi):
                 raise ValueError(f"{name} must be a number in ({lo:g}, {hi:g}], got {val!r}")
         self.omega, self.T, self.h, self.H = float(omega), float(T), float(h), float(H)
@@ -71,6 +76,8 @@ class EGTPolicy:
         self.decision_steps = max(1, round(h / road.TS))
         self.lag = round(reaction_delay / road.TS) + 1  # the MV's a(t) reacts to obs(t - lag)
         self.probe_accel, self.v_des = float(probe_accel), float(v_des)
+        self.tau_yield = float(tau_yield)
+        self.mv_model = IDMParams()  # nominal MV model of DESIGN.md section 6 (no style)
         self.mpc_horizon = int(mpc_horizon)
         self.estimator = StyleEstimator(accel_band=accel_band, confirm=confirm)
         self.queue = PriorityQueue()
@@ -117,6 +124,11 @@ class EGTPolicy:
         t_now = self._step * road.TS
         self._update_styles(t_now)
         opp = self.queue.opponent(o)
+        if opp != self._opponent and self._decision == "yield" and self._opponent is not None:
+            # the yield took effect (the MV is now ahead in arrival order): commit it, so a
+            # later change of the projected order cannot re-open the game with that MV
+            self.queue.yield_to(self._opponent)
+            opp = self.queue.opponent(o)
         if opp != self._opponent:
             self._yield_since = None
         self._opponent = opp
@@ -158,7 +170,29 @@ class EGTPolicy:
         d_av, v_av, d_mv, v_mv = games.game_distances(then.s, then.v, then.mv_s[k_then],
                                                       then.mv_v[k_then])
         thr = float(games.mv_yield_threshold(d_av, v_av, d_mv, v_mv, self.T))
-        self.estimator.observe(mv, float(now.mv_a[k_now]), thr, t_now)
+        a_obs = float(now.mv_a[k_now])
+        band = self.estimator.accel_band
+        # what a yielding MV could do at most (AV as its leader, shortest headway) and an
+        # accelerating one at least (boosted IDM to its real leader, longest headway)
+        v, s = float(then.mv_v[k_then]), float(then.mv_s[k_then])
+        a_yield_max = float(idm_acceleration(v, then.s - s - road.VEHICLE_LENGTH, v - then.v,
+                                             HEADWAY_RANGE[0], self.mv_model))
+        ahead = then.mv_s > s
+        if ahead.any():
+            j = int(np.flatnonzero(ahead)[np.argmin(then.mv_s[ahead])])
+            gap, dv = then.mv_s[j] - s - road.VEHICLE_LENGTH, v - then.mv_v[j]
+        else:
+            gap, dv = np.inf, 0.0
+        a_acc_min = min(float(idm_acceleration(v, gap, dv, HEADWAY_RANGE[1], self.mv_model,
+                                               v0=self.mv_model.v0 + self.mv_model.boost_speed)),
+                        self.mv_model.a_max)
+        if a_obs >= band and a_obs > a_yield_max + band:
+            response = "accelerate"
+        elif a_obs <= -band and a_obs < a_acc_min - band:
+            response = "yield"
+        else:
+            response = None
+        self.estimator.observe_response(mv, response, thr, t_now)
 
     @staticmethod
     def _challenged(o: Observed) -> int | None:
@@ -177,32 +211,52 @@ class EGTPolicy:
         return int(o.ids[k])
 
     # ------------------------------------------------------------------ control
-    def _ramp_control(self, o: Observed) -> float:
-        """The paper's control law toward the decision's arrival time (m/s^2)."""
-        target = self._reference_mv(o)
-        if target is None:
-            return float(np.clip((self.v_des - o.v) / 2.0, road.A_MIN, road.A_MAX))
-        k, merge = target
-        d_av, v_av, d_mv, v_mv = games.game_distances(o.s, o.v, o.mv_s[k], o.mv_v[k])
-        t = d_mv / v_mv + (-self.T if merge else self.T)
-        t = max(t, games.T_MIN)
-        u = float(games.mean_acceleration(d_av, v_av, t))
-        if merge and self._undecided(o):
-            u = max(u, self.probe_accel)
-        return float(np.clip(u, road.A_MIN, road.A_MAX))
+    def _law(self, o: Observed, k: int, offset: float, legible: bool = False) -> float:
+        """``u = 2 (d - v t) / t^2`` with ``t = d_k / v_k + offset`` (floored at ``T_MIN``).
 
-    def _reference_mv(self, o: Observed) -> tuple[int, bool] | None:
-        """``(slot, merge)``: the MV whose arrival the control law times against, or None."""
+        For a yield (``offset > 0``) the law is combined (min) with a legibility term: the AV's
+        speed is brought, with time constant ``tau_yield``, to the one at which its projected
+        arrival ``d / v`` is already ``offset`` after the MV's. The MVs read the AV's intent
+        from its projected arrival at current speed (DESIGN.md section 6), and the mean-
+        acceleration law alone keeps the AV projected *ahead* for seconds while it slows down,
+        so a reactive MV keeps yielding to a yielding AV (both crawl to a standstill).
+        """
+        d_av, v_av, d_mv, v_mv = games.game_distances(o.s, o.v, o.mv_s[k], o.mv_v[k])
+        t = max(float(d_mv / v_mv) + offset, games.T_MIN)
+        u = float(games.mean_acceleration(d_av, v_av, t))
+        if legible and offset > 0:
+            u = min(u, (float(d_av) / t - o.v) / self.tau_yield)
+        return u
+
+    def _ramp_control(self, o: Observed) -> float:
+        """The paper's control law toward the decision's arrival time (m/s^2).
+
+        Merge: arrive ``T`` before the opponent (never slower than cruising toward ``v_des``:
+        a merge does not wait), Yield: ``T`` after it; always at least ``T`` after the last MV
+        the AV has yielded to (the gap's leader), which wins when the two conflict.
+        """
+        cruise = (self.v_des - o.v) / 2.0
+        u = cruise
+        lead = self._gap_leader(o)
         if self._opponent is not None and self._opponent in o.ids:
             k = int(np.flatnonzero(o.ids == self._opponent)[0])
-            return k, self._decision == "merge"
-        # no opponent: stay T behind the last MV the AV yielded to
-        _, t_mv = arrival_times(o)
-        yielded = np.isin(o.ids, list(self.queue.yielded))
+            if self._decision == "merge":
+                u = max(self._law(o, k, -self.T), cruise)
+                if self._undecided(o):
+                    u = max(u, self.probe_accel)
+            else:
+                u = self._law(o, k, self.T)
+        if lead is not None:
+            u = min(u, self._law(o, lead, self.T, legible=True))
+        return float(np.clip(u, road.A_MIN, road.A_MAX))
+
+    def _gap_leader(self, o: Observed) -> int | None:
+        """Slot of the last-arriving MV the AV has yielded to and that has not yet passed it."""
+        yielded = np.isin(o.ids, list(self.queue.yielded)) & (o.mv_s < 0.0)
         if not yielded.any():
             return None
-        k = int(np.flatnonzero(yielded)[np.argmax(t_mv[yielded])])
-        return k, False
+        _, t_mv = arrival_times(o)
+        return int(np.flatnonzero(yielded)[np.argmax(t_mv[yielded])])
 
     def _undecided(self, o: Observed) -> bool:
         """The opponent's style bounds straddle its current Yield/Accelerate threshold."""

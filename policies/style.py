@@ -101,8 +101,15 @@ class StyleEstimator:
         """Feed one observation: MV ``mv`` responded with acceleration ``accel`` (m/s^2) to a
         state where its Yield/Accelerate switch is at ``omega = threshold``. Returns True when
         the bounds changed. ``t`` (s) is only recorded."""
+        return self.observe_response(mv, self.classify(accel, self.accel_band), threshold, t)
+
+    def observe_response(self, mv: int, response: str | None, threshold: float,
+                         t: float = 0.0) -> bool:
+        """Like :meth:`observe` with the response already classified (``"yield"``,
+        ``"accelerate"`` or None for no evidence)."""
+        if response is not None and response not in RESPONSES:
+            raise ValueError(f"response must be one of {RESPONSES} or None, got {response!r}")
         st = self.style(mv)
-        response = self.classify(accel, self.accel_band)
         if response is None:
             st.pending, st.pending_count = None, 0
             return False
