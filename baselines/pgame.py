@@ -1,0 +1,155 @@
+"""PGame: an exact potential game over sampled quartic trajectories (no MPC smoothing).
+
+Source: M. Liu, I. Kolmanovsky, H. E. Tseng, S. Huang, D. Filev, A. Girard, "Potential
+Game-Based Decision-Making for Autonomous Driving", IEEE T-ITS 24(8), 2023 (arXiv 2201.06157).
+Formulation as in BASELINES.md:
+
+* players: the AV and its opponent (the MV right behind it in the priority queue); the queue's
+  leader is a non-player moving at constant speed;
+* actions: quartic position profiles over ``T = 4`` s (``s(t) = s0 + v0 t + a0 t^2 / 2 + c3 t^3
+  + c4 t^4``, i.e. quartic in position, cubic in speed; Werling-style velocity keeping) with
+  terminal speed on a grid of ``21`` values in 0..16 m/s and terminal acceleration 0, filtered
+  by the acceleration bounds (AV ``[-4, 2.5]``, MV ``[-6, 3]`` m/s^2) and ``v >= 0``;
+* self cost ``w_jerk mean(jerk^2) + w_eff mean((v - v_des)^2)``, AV ``{1, 1}``, MV ``{1, 10}``,
+  ``v_des = 12`` m/s for both (the MV's nominal IDM speed); the AV's self cost also holds its
+  pairwise cost to the leader (which depends on the AV's action only, so exactness is kept);
+* pairwise cost ``5 mean(1 / (gap + 1e-4))`` over the samples where both are in the conflict
+  zone (``s >= -10`` m; ``gap = |s_av - s_mv| - L``, floored at 0), plus ``1000`` if they
+  overlap there;
+* potential = sum of self costs + pairwise cost, an exact potential game (each player's cost is
+  its self cost plus the shared pairwise cost); the global argmin over all joint pairs,
+  vectorised in NumPy, is a pure Nash equilibrium;
+* control: the AV profile's acceleration at the next sample (``t = Ts``), no MPC smoothing;
+  brake at -2 m/s^2 if the minimum potential exceeds 1000.
+
+Chosen numbers: 21 terminal speeds, time samples every ``Ts`` (41 samples), re-plan every
+``decision_every = 2`` steps (5 Hz; in between the profile's acceleration at the matching time is
+applied). Decision "merge" when the AV's chosen profile reaches the conflict point before the
+MV's. Shared merge-phase logic (lateral gate, end-of-lane cap, after-merge IDM): see
+:class:`merge_marl.baselines.ne_mpc.BasePlanner`. ``solver_failures`` counts planner exceptions
+(PGame has no QP).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from merge_marl import road
+from merge_marl.baselines.ne_mpc import BasePlanner, queue_neighbours
+from merge_marl.priority import Observed
+
+HORIZON_S = 4.0
+N_SPEEDS = 21
+V_GRID_MAX = 16.0
+
+
+def quartic_profiles(s0: float, v0: float, a0: float, v_terminal: np.ndarray,
+                     horizon: float = HORIZON_S, dt: float = road.TS
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Quartic profiles ``(s, v, a, jerk)``, each ``(len(v_terminal), K+1)``, starting at
+    ``(s0, v0, a0)`` and ending at speed ``v_terminal`` with zero acceleration at ``horizon``.
+
+    ``v(T) = v0 + a0 T + 3 c3 T^2 + 4 c4 T^3 = vT`` and ``a(T) = a0 + 6 c3 T + 12 c4 T^2 = 0``,
+    a 2x2 linear system in ``(c3, c4)`` with determinant ``12 T^4``, solved in closed form.
+    """
+    T = horizon
+    vT = np.asarray(v_terminal, dtype=float)[:, None]
+    dv = vT - v0 - a0 * T
+    # [3T^2 4T^3; 6T 12T^2] [c3 c4]' = [dv, -a0]  (determinant 12 T^4)
+    c3 = (12 * T * T * dv + 4 * T ** 3 * a0) / (12 * T ** 4)
+    c4 = (3 * T * T * (-a0) - 6 * T * dv) / (12 * T ** 4)
+    t = np.arange(round(T / dt) + 1)[None, :] * dt
+    s = s0 + v0 * t + 0.5 * a0 * t * t + c3 * t ** 3 + c4 * t ** 4
+    v = v0 + a0 * t + 3 * c3 * t * t + 4 * c4 * t ** 3
+    a = a0 + 6 * c3 * t + 12 * c4 * t * t
+    j = 6 * c3 + 24 * c4 * t
+    return s, v, a, j
+
+
+def action_set(s0: float, v0: float, a0: float, a_min: float, a_max: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The feasible profiles of a player (bounds on ``a``, ``v >= 0``); if none is feasible,
+    the least violating one."""
+    grid = np.linspace(0.0, V_GRID_MAX, N_SPEEDS)
+    s, v, a, j = quartic_profiles(s0, v0, float(np.clip(a0, a_min, a_max)), grid)
+    viol = (np.maximum(a - a_max, 0).max(1) + np.maximum(a_min - a, 0).max(1)
+            + np.maximum(-v, 0).max(1))
+    keep = viol <= 1e-9
+    if not keep.any():
+        keep = viol == viol.min()
+    return s[keep], v[keep], a[keep], j[keep]
+
+
+def self_cost(v: np.ndarray, jerk: np.ndarray, w_jerk: float, w_eff: float,
+              v_des: float) -> np.ndarray:
+    """``w_jerk mean(jerk^2) + w_eff mean((v - v_des)^2)`` per profile (rows)."""
+    return w_jerk * np.mean(jerk * jerk, axis=-1) + w_eff * np.mean((v - v_des) ** 2, axis=-1)
+
+
+def pairwise_cost(s_a: np.ndarray, s_b: np.ndarray, zone: float = 10.0) -> np.ndarray:
+    """``(n_a, n_b)`` pairwise cost of every pair of position profiles (rows of ``s_a``,
+    ``s_b``): ``5 mean(1 / (gap + 1e-4))`` over in-zone samples + 1000 on overlap."""
+    sa, sb = s_a[:, None, :], s_b[None, :, :]
+    in_zone = (sa >= -zone) & (sb >= -zone)
+    raw = np.abs(sa - sb) - road.VEHICLE_LENGTH
+    gap = np.maximum(raw, 0.0)
+    inv = np.where(in_zone, 1.0 / (gap + 1e-4), 0.0)
+    overlap = np.any(in_zone & (raw < 0.0), axis=-1)
+    return 5.0 * np.mean(inv, axis=-1) + 1000.0 * overlap
+
+
+def potential(J_av: np.ndarray, J_mv: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """The exact potential ``Phi[i, j] = J_av[i] + J_mv[j] + P[i, j]``."""
+    return J_av[:, None] + J_mv[None, :] + P
+
+
+class PGamePolicy(BasePlanner):
+    """PGame baseline: exact potential game over sampled quartic profiles, global argmin.
+
+    See the module docstring for the formulation, source and every chosen number.
+    """
+
+    description = "exact potential game over sampled quartic speed profiles (vectorised argmin)"
+
+    def __init__(self, decision_every: int = 2, v_des: float = 12.0) -> None:
+        super().__init__(decision_every, v_des)
+
+    def decide(self, o: Observed) -> tuple[np.ndarray, dict[str, Any]]:
+        opp, leader = queue_neighbours(self.queue, o)
+        s_av, v_av, a_av, j_av = action_set(o.s, o.v, o.a, -4.0, 2.5)
+        J_av = self_cost(v_av, j_av, 1.0, 1.0, self.v_des)
+        lead = self._mv_state(o, leader)
+        if lead is not None:
+            t = np.arange(s_av.shape[1]) * road.TS
+            s_lead = lead[0] + lead[1] * t
+            # the leader is not a player: only the AV's rows change, exactness is kept
+            J_av = J_av + pairwise_cost(s_av, s_lead[None, :])[:, 0]
+        mv = self._mv_state(o, opp)
+        if mv is None:
+            i = int(np.argmin(J_av))
+            phi = float(J_av[i])
+            decision = {"decision": "merge", "opponent": None}
+        else:
+            s_mv, v_mv, _, j_mv = action_set(*mv, road.A_MIN, road.A_MAX)
+            J_mv = self_cost(v_mv, j_mv, 1.0, 10.0, 12.0)
+            Phi = potential(J_av, J_mv, pairwise_cost(s_av, s_mv))
+            i, j = np.unravel_index(int(np.argmin(Phi)), Phi.shape)
+            phi = float(Phi[i, j])
+            point = max(o.s, 0.0)
+            first = bool(_arrival(s_av[i], point) <= _arrival(s_mv[j], point))
+            if not first:
+                self.queue.yield_to(opp)
+            decision = {"decision": "merge" if first else "yield", "opponent": f"mv_{opp}",
+                        "potential": phi}
+        if phi > 1000.0:
+            decision["decision"] = "brake"
+            return np.full(1, -2.0), decision
+        return a_av[i, 1:1 + self.decision_every].copy(), decision
+
+
+def _arrival(s: np.ndarray, point: float) -> float:
+    """First sample index at which the profile reaches ``point`` (inf if never)."""
+    hit = np.flatnonzero(s >= point)
+    return float(hit[0]) if len(hit) else np.inf
