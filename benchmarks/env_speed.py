@@ -10,6 +10,8 @@ warm-up run; episode resets are included (each env runs episode after episode). 
 
 * ``steps/s``: env steps per wall second (for the vector env: batched steps, all sub-envs);
 * ``vehicle-steps/s``: steps x vehicles simulated per step (vector env: x B x (1 + MVs));
+* ``veh-steps/CPU s``: the same per CPU second of the benchmark process (wall-clock rates
+  drop when other processes share the core; CPU-time rates much less);
 * ``sim s / wall s``: simulated seconds per wall second (a merge-marl step is 0.1 s; a
   highway-env ``merge-v0`` step is 1 s of simulation at its default policy frequency of 1 Hz).
 
@@ -42,14 +44,18 @@ MV_ACTION = np.array([0.0], dtype=np.float32)
 
 
 def _timed(run: Callable[[float], int], seconds: float, repeats: int) -> dict:
-    """Median steps/s over ``repeats`` runs of ``run(seconds) -> steps`` (one warm-up first)."""
+    """Median steps/s over ``repeats`` runs of ``run(seconds) -> steps`` (one warm-up first),
+    per wall second and per CPU second of this process (the latter is less sensitive to other
+    processes sharing the core)."""
     run(min(seconds, 0.3))
-    rates = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         steps = run(seconds)
-        rates.append(steps / (time.perf_counter() - t0))
-    return {"steps_per_s": statistics.median(rates), "runs": [round(r, 1) for r in rates]}
+        wall.append(steps / (time.perf_counter() - t0))
+        cpu.append(steps / max(time.process_time() - c0, 1e-9))
+    return {"steps_per_s": statistics.median(wall), "steps_per_cpu_s": statistics.median(cpu),
+            "runs": [round(r, 1) for r in wall]}
 
 
 def bench_pettingzoo(scenario: str, seconds: float, repeats: int) -> dict:
@@ -139,6 +145,25 @@ def bench_highway(seconds: float, repeats: int) -> dict:
             "version": getattr(he, "__version__", "unknown")}
 
 
+def profile_vector(scenario: str, num_envs: int, steps: int = 50, top: int = 15) -> None:
+    """Print where one vector-env step spends its time (cProfile, sorted by own time)."""
+    import cProfile
+    import pstats
+
+    env = merge_marl.vector_env(num_envs, scenario)
+    env.reset(seed=0)
+    actions = np.tile(AV_ACTION, (num_envs, 1))
+    for _ in range(10):
+        env.step(actions)
+    prof = cProfile.Profile()
+    prof.enable()
+    for _ in range(steps):
+        env.step(actions)
+    prof.disable()
+    print(f"\nprofile: vector_env B={num_envs}, {steps} steps")
+    pstats.Stats(prof).sort_stats("tottime").print_stats(top)
+
+
 def _machine() -> dict:
     affinity = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
     return {"python": sys.version.split()[0], "numpy": np.__version__,
@@ -155,6 +180,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--quick", action="store_true", help="CI smoke: tiny runs, B <= 64")
     ap.add_argument("--highway", choices=("auto", "yes", "no"), default="auto")
     ap.add_argument("--out", default="results/env_speed.json")
+    ap.add_argument("--profile", type=int, metavar="B", default=0,
+                    help="also print a cProfile of vector_env steps at batch size B")
     args = ap.parse_args(argv)
     sizes = [int(x) for x in args.sizes.split(",") if x]
     if args.quick:
@@ -174,6 +201,7 @@ def main(argv: list[str] | None = None) -> dict:
         rows["highway-env merge-v0"] = bench_highway(args.seconds, args.repeats)
     for r in rows.values():
         r["vehicle_steps_per_s"] = r["steps_per_s"] * r["vehicles"]
+        r["vehicle_steps_per_cpu_s"] = r["steps_per_cpu_s"] * r["vehicles"]
         r["sim_s_per_wall_s"] = r["steps_per_s"] * r["sim_s_per_step"]
     ref = rows.get("highway-env merge-v0")
     for r in rows.values():
@@ -181,13 +209,13 @@ def main(argv: list[str] | None = None) -> dict:
 
     print(f"scenario {args.scenario}; median of {args.repeats} x {args.seconds:g} s runs")
     head = (f"{'env':<22}{'steps/s':>12}{'vehicle-steps/s':>18}{'sim s/wall s':>15}"
-            f"{'x highway-env':>15}")
+            f"{'x highway-env':>15}{'veh-steps/CPU s':>18}")
     print(head)
     print("-" * len(head))
     for name, r in rows.items():
         ratio = f"{r['x_highway_env']:.1f}" if r["x_highway_env"] is not None else "-"
         print(f"{name:<22}{r['steps_per_s']:>12,.0f}{r['vehicle_steps_per_s']:>18,.0f}"
-              f"{r['sim_s_per_wall_s']:>15,.0f}{ratio:>15}")
+              f"{r['sim_s_per_wall_s']:>15,.0f}{ratio:>15}{r['vehicle_steps_per_cpu_s']:>18,.0f}")
     result = {"benchmark": "env_speed", "version": merge_marl.__version__,
               "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "machine": _machine(),
               "scenario": args.scenario, "seconds": args.seconds, "repeats": args.repeats,
@@ -198,6 +226,8 @@ def main(argv: list[str] | None = None) -> dict:
     tmp.write_text(json.dumps(result, indent=2))
     tmp.replace(out)
     print(f"wrote {out}")
+    if args.profile:
+        profile_vector(args.scenario, args.profile)
     return result
 
 
