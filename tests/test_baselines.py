@@ -1,0 +1,124 @@
+"""The three baselines: registered, deterministic, never raise, PGame's potential is exact."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import merge_marl
+from merge_marl.baselines.pgame import (
+    action_set,
+    pairwise_cost,
+    potential,
+    quartic_profiles,
+    self_cost,
+)
+from merge_marl.policy import make_policy, policy_info
+
+NAMES = ("ne-mpc", "se-mpc", "pgame")
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_registered_av_policy(name):
+    info = policy_info(name)
+    assert info["role"] == "av" and info["description"]
+    assert name in merge_marl.list_policies()
+
+
+@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("scenario,seed", [("S1", 0), ("random", 3)])
+def test_episode_runs_and_is_deterministic(name, scenario, seed):
+    a = merge_marl.run_episode(scenario, name, seed, duration_s=15)
+    b = merge_marl.run_episode(scenario, name, seed, duration_s=15)
+    assert np.array_equal(a.trajectory.s, b.trajectory.s)
+    assert np.all(np.isfinite(a.trajectory.s)) and np.all(np.isfinite(a.trajectory.v))
+    recs = a.trajectory.decision_records()
+    assert all("solver_failures" in r and "decision" in r for r in recs[:-1] if r)
+    failures = [r["solver_failures"] for r in recs if r]
+    assert failures == sorted(failures)  # cumulative
+
+
+def test_se_mpc_exposes_its_estimate():
+    ep = merge_marl.run_episode("S1", "se-mpc", 0, duration_s=12)
+    recs = [r for r in ep.trajectory.decision_records() if r.get("omega_hat")]
+    assert recs, "SE-MPC never reported an aggressiveness estimate"
+    for r in recs:
+        assert all(0.0 <= b <= 1.0 for b in r["omega_hat"].values())
+
+
+def test_se_mpc_estimator_least_squares():
+    p = make_policy("se-mpc")
+    p.reset("av_0", 0)
+    # an MV that always does exactly the "accelerate" prediction drives beta toward 1
+    for _ in range(200):
+        p.observe(1, a_obs=1.0, a_yield=-1.0, a_accel=1.0)
+    assert p.beta(1) > 0.95
+    for _ in range(400):
+        p.observe(2, a_obs=-1.0, a_yield=-1.0, a_accel=1.0)
+    assert p.beta(2) < 0.05
+    # uninformative samples leave the prior
+    p.observe(3, a_obs=5.0, a_yield=0.0, a_accel=0.01)
+    assert p.beta(3) == 0.5
+    # one sample by hand: (n0 * 0.5 + x y) / (n0 + x^2), x = 2, y = 1.5
+    p.observe(4, a_obs=0.5, a_yield=-1.0, a_accel=1.0)
+    assert p.beta(4) == pytest.approx((0.5 + 3.0) / 5.0)
+
+
+def test_act_never_raises_on_planner_errors():
+    p = make_policy("ne-mpc")
+    p.reset("av_0", 0)
+    env = merge_marl.parallel_env("S1")
+    obs, _ = env.reset(seed=0)
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("solver exploded")
+    p.decide = broken
+    out = p.act(obs["av_0"])
+    assert out.shape == (2,) and np.all(np.isfinite(out))
+    assert p.last_decision["decision"] == "fallback" and p.last_decision["solver_failures"] == 1
+    assert out[0] == pytest.approx(-0.3)  # braking ramps from a = 0 within the jerk limit
+
+
+def test_quartic_boundary_conditions():
+    s, v, a, j = quartic_profiles(-50.0, 10.0, 0.5, np.array([0.0, 8.0, 16.0]))
+    assert np.allclose(s[:, 0], -50.0) and np.allclose(v[:, 0], 10.0) and np.allclose(a[:, 0], 0.5)
+    assert np.allclose(v[:, -1], [0.0, 8.0, 16.0]) and np.allclose(a[:, -1], 0.0, atol=1e-12)
+    # consistency of the derivatives (finite differences)
+    assert np.allclose(np.gradient(s[1], 0.1)[1:-1], v[1, 1:-1], atol=1e-2)
+    assert np.allclose(np.gradient(a[1], 0.1)[1:-1], j[1, 1:-1], atol=1e-6)
+    s, v, a, j = action_set(-50.0, 2.0, 0.0, -4.0, 2.5)  # 16 m/s in 4 s needs > 2.5
+    assert np.all(a >= -4 - 1e-9) and np.all(a <= 2.5 + 1e-9) and len(s) < 21
+
+
+def test_pgame_potential_is_exact():
+    """For random action sets, every unilateral deviation changes the potential by exactly the
+    deviator's change in cost."""
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        sa, va, _, ja = action_set(rng.uniform(-40, 0), rng.uniform(5, 14), rng.uniform(-1, 1),
+                                   -4.0, 2.5)
+        sm, vm, _, jm = action_set(rng.uniform(-60, 0), rng.uniform(5, 14), rng.uniform(-1, 1),
+                                   -6.0, 3.0)
+        J_av, J_mv = self_cost(va, ja, 1, 1, 12.0), self_cost(vm, jm, 1, 10, 12.0)
+        P = pairwise_cost(sa, sm)
+        Phi = potential(J_av, J_mv, P)
+        cost_av = J_av[:, None] + P      # each player's own cost
+        cost_mv = J_mv[None, :] + P
+        # AV deviations i -> i' at every j; MV deviations j -> j' at every i
+        assert np.allclose(Phi[:, None, :] - Phi[None, :, :],
+                           cost_av[:, None, :] - cost_av[None, :, :])
+        assert np.allclose(Phi[:, :, None] - Phi[:, None, :],
+                           cost_mv[:, :, None] - cost_mv[:, None, :])
+        # the global argmin is a pure NE of the cost game
+        i, j = np.unravel_index(np.argmin(Phi), Phi.shape)
+        assert cost_av[i, j] <= cost_av[:, j].min() + 1e-12
+        assert cost_mv[i, j] <= cost_mv[i, :].min() + 1e-12
+
+
+def test_pairwise_cost_by_hand():
+    sa = np.array([[0.0, 1.0]])
+    sb = np.array([[-10.0, -9.0], [-3.0, -2.0]])
+    P = pairwise_cost(sa, sb, zone=20.0)
+    # pair 0: gap 5 at both samples; pair 1: gap -2 -> 0 (overlap) at both
+    assert P[0, 0] == pytest.approx(5.0 / (5.0 + 1e-4))
+    assert P[0, 1] == pytest.approx(5.0 / 1e-4 + 1000.0)
