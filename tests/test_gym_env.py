@@ -268,3 +268,26 @@ def test_docs_rl_example_runs(capsys):
     assert sized in code
     exec(compile(code.replace(sized, "P, E, ITERS = 4, 2, 2"), "docs/rl.md", "exec"), {})
     assert capsys.readouterr().out.count("iteration") == 2
+
+
+@pytest.mark.parametrize(("scenario", "seed"), [("S3", 4), ("random", 11)])
+def test_av_env_reproduces_run_episode(scenario, seed):
+    """av_env driven by a registered AV policy gives run_episode's trajectory, bit for bit."""
+    ep = merge_marl.run_episode(scenario, "constant-speed", seed=seed)
+    env = av_env(scenario)
+    av = merge_marl.make_policy("constant-speed")
+    obs, _ = env.reset(seed=seed)
+    av.reset("av_0", seed)
+    world = env.parallel_env.world
+    n = len(ep.trajectory.agents)
+    s, v, y = [world.s[0, :n].copy()], [world.v[0, :n].copy()], [world.y[0]]
+    done = False
+    while not done:
+        obs, _, term, trunc, _ = env.step(av.act(obs))
+        done = term or trunc
+        s.append(world.s[0, :n].copy())
+        v.append(world.v[0, :n].copy())
+        y.append(world.y[0])
+    np.testing.assert_array_equal(np.array(s), ep.trajectory.s)
+    np.testing.assert_array_equal(np.array(v), ep.trajectory.v)
+    np.testing.assert_array_equal(np.array(y), ep.trajectory.y)
