@@ -17,7 +17,7 @@ from typing import Any
 
 from merge_marl import metrics
 from merge_marl.merge_env import parallel_env
-from merge_marl.policy import Policy, make_policy
+from merge_marl.policy import Policy, get_factory, make_policy
 from merge_marl.scenario import AnyScenario
 from merge_marl.trajectory import Recorder, Trajectory
 
@@ -40,7 +40,8 @@ def _policy_name(spec: Any) -> str:
 def _mv_factory(mv_policy: str | Callable[..., Policy],
                 mv_kwargs: dict[str, Any]) -> Callable[[float], Policy]:
     if isinstance(mv_policy, str):
-        return lambda headway: make_policy(mv_policy, headway=headway, **mv_kwargs)
+        factory = get_factory(mv_policy)  # resolve the name once, not once per MV
+        return lambda headway: factory(headway=headway, **mv_kwargs)
     if isinstance(mv_policy, type) or (callable(mv_policy) and not isinstance(mv_policy, Policy)):
         return lambda headway: mv_policy(headway=headway, **mv_kwargs)
     raise TypeError("mv_policy must be a registered name or a factory called as "
@@ -82,7 +83,7 @@ def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, see
         policy.reset(agent, seed)
 
     has_decision = hasattr(av, "last_decision")
-    recorder = Recorder(agents, env.horizon)
+    recorder = Recorder(agents, env.horizon, n_slots=env.world.n_slots)
     recorder.record_state(env.world)
     clock = time.perf_counter
     while env.agents:

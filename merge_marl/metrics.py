@@ -38,6 +38,30 @@ COMFORT_JERK_MAX = 4.13
 NAN = float("nan")
 
 
+# ---------------------------------------------------------------------- small helpers
+def _mean(x: np.ndarray) -> float:
+    return float(x.mean()) if x.size else NAN
+
+
+def _max(x: np.ndarray) -> float:
+    return float(x.max()) if x.size else NAN
+
+
+def _min(x: np.ndarray) -> float:
+    return float(x.min()) if x.size else NAN
+
+
+def _quantile_sorted(x: np.ndarray, q: float) -> float:
+    """``numpy.quantile(x, q)`` (linear interpolation) of an already sorted ``x``; NaN if empty.
+    (``np.percentile`` costs tens of microseconds of overhead per call.)"""
+    if x.size == 0:
+        return NAN
+    h = (x.size - 1) * q
+    lo = int(h)
+    hi = min(lo + 1, x.size - 1)
+    return float(x[lo] + (h - lo) * (x[hi] - x[lo]))
+
+
 # ---------------------------------------------------------------------- jerk and comfort
 def jerk(traj: Trajectory) -> np.ndarray:
     """``(T-2, N)`` longitudinal jerk (m/s^3): ``(a[k+1] - a[k]) / dt`` for ``k = 1..T-2`` (the
@@ -48,40 +72,36 @@ def jerk(traj: Trajectory) -> np.ndarray:
     return np.diff(applied, axis=0) / traj.dt
 
 
-def _abs_jerk_stats(traj: Trajectory, cols: slice) -> tuple[float, float]:
-    j = np.abs(jerk(traj)[:, cols])
-    if j.size == 0:
-        return NAN, NAN
-    return float(j.mean()), float(j.max())
-
-
 def mean_jerk_mv(traj: Trajectory) -> float:
     """Mean of |jerk| (m/s^3) over every MV and every jerk sample; NaN without samples."""
-    return _abs_jerk_stats(traj, slice(1, None))[0]
+    return _mean(np.abs(jerk(traj)[:, 1:]))
 
 
 def max_jerk_mv(traj: Trajectory) -> float:
     """Max of |jerk| (m/s^3) over every MV and every jerk sample; NaN without samples."""
-    return _abs_jerk_stats(traj, slice(1, None))[1]
+    return _max(np.abs(jerk(traj)[:, 1:]))
 
 
 def mean_jerk_av(traj: Trajectory) -> float:
     """Mean of the AV's |jerk| (m/s^3) over the episode; NaN without samples."""
-    return _abs_jerk_stats(traj, slice(0, 1))[0]
+    return _mean(np.abs(jerk(traj)[:, 0]))
 
 
 def max_jerk_av(traj: Trajectory) -> float:
     """Max of the AV's |jerk| (m/s^3) over the episode; NaN without samples."""
-    return _abs_jerk_stats(traj, slice(0, 1))[1]
+    return _max(np.abs(jerk(traj)[:, 0]))
+
+
+def _violations(a: np.ndarray, abs_jerk: np.ndarray) -> int:
+    return (int(np.count_nonzero((a < COMFORT_A_MIN) | (a > COMFORT_A_MAX)))
+            + int(np.count_nonzero(abs_jerk >= COMFORT_JERK_MAX)))
 
 
 def comfort_violations(traj: Trajectory) -> int:
     """Number of (row, vehicle) samples outside the comfort bounds: acceleration outside
     ``[COMFORT_A_MIN, COMFORT_A_MAX]`` (every row) plus ``|jerk| >= COMFORT_JERK_MAX``
     (every jerk sample), AV and MVs alike."""
-    a_bad = int(np.count_nonzero((traj.a < COMFORT_A_MIN) | (traj.a > COMFORT_A_MAX)))
-    j_bad = int(np.count_nonzero(np.abs(jerk(traj)) >= COMFORT_JERK_MAX))
-    return a_bad + j_bad
+    return _violations(traj.a, np.abs(jerk(traj)))
 
 
 def comfortable(traj: Trajectory) -> bool:
@@ -160,36 +180,36 @@ def ttc_samples(traj: Trajectory) -> np.ndarray:
     vehicles in the main lane (the AV included from its merge on), ``gap / (v_follower -
     v_leader)`` when the follower is closing in (``v_follower > v_leader``); ``gap`` is
     bumper to bumper, ``s_leader - s_follower - VEHICLE_LENGTH``, floored at 0."""
-    s = np.where(traj.in_main, traj.s, -np.inf)
-    order = np.argsort(s, axis=1, kind="stable")
-    s_sorted = np.take_along_axis(s, order, axis=1)
-    v_sorted = np.take_along_axis(traj.v, order, axis=1)
-    main_sorted = np.take_along_axis(traj.in_main, order, axis=1)
-    pair = main_sorted[:, 1:] & main_sorted[:, :-1]
-    closing = v_sorted[:, :-1] - v_sorted[:, 1:]
-    ok = pair & (closing > 0.0)
-    gap = np.maximum(s_sorted[:, 1:][ok] - s_sorted[:, :-1][ok] - road.VEHICLE_LENGTH, 0.0)
-    return gap / closing[ok]
+    T, n = traj.s.shape
+    if n < 2:
+        return np.zeros(0)
+    key = np.where(traj.in_main, traj.s, -np.inf)
+    flat = (np.argsort(key, axis=1, kind="stable") + n * np.arange(T)[:, None]).reshape(-1)
+    s = traj.s.reshape(-1).take(flat).reshape(T, n)
+    v = traj.v.reshape(-1).take(flat).reshape(T, n)
+    main = traj.in_main.reshape(-1).take(flat).reshape(T, n)
+    closing = v[:, :-1] - v[:, 1:]  # follower minus leader, per consecutive pair
+    ok = main[:, 1:] & main[:, :-1] & (closing > 0.0)
+    gap = np.maximum(s[:, 1:] - s[:, :-1] - road.VEHICLE_LENGTH, 0.0)
+    return gap[ok] / closing[ok]
 
 
 def mean_ttc(traj: Trajectory) -> float:
     """Mean TTC (s) over every defined sample of :func:`ttc_samples`, each capped at
     ``TTC_CAP`` = 10 s first; NaN if no pair ever closed in."""
-    x = ttc_samples(traj)
-    return float(np.minimum(x, TTC_CAP).mean()) if x.size else NAN
+    return _mean(np.minimum(ttc_samples(traj), TTC_CAP))
 
 
 def min_ttc(traj: Trajectory) -> float:
     """Smallest TTC sample (s), capped at 10 s like the mean; NaN if no pair ever closed in."""
-    x = ttc_samples(traj)
-    return float(min(x.min(), TTC_CAP)) if x.size else NAN
+    return _min(np.minimum(ttc_samples(traj), TTC_CAP))
 
 
 # ---------------------------------------------------------------------- the AV's decisions
 def opponents(traj: Trajectory) -> list[str]:
     """MV agent ids that were the AV's ``opponent`` in some decision record, first seen first."""
     seen: dict[str, None] = {}
-    for rec in traj.decision_records():
+    for _, _, rec in traj.distinct_decisions():
         opp = rec.get("opponent")
         if opp is not None and opp != "":
             seen.setdefault(_agent_id(opp), None)
@@ -207,7 +227,8 @@ def final_estimates(traj: Trajectory) -> dict[str, float]:
     """Each MV's last style estimate: for every MV, ``omega_hat`` of the latest decision record
     that holds one for it."""
     out: dict[str, float] = {}
-    for rec in reversed(traj.decision_records()):
+    latest_first = sorted(traj.distinct_decisions(), key=lambda d: d[1], reverse=True)
+    for _, _, rec in latest_first:
         for agent, value in (rec.get("omega_hat") or {}).items():
             out.setdefault(_agent_id(agent), float(value))
     return out
@@ -217,9 +238,12 @@ def style_error(traj: Trajectory) -> float:
     """Mean over the AV's opponents (:func:`opponents`) of ``|omega_hat - omega_true|``, with
     ``omega_hat`` the final estimate (:func:`final_estimates`); opponents without an estimate or
     a known true style are skipped. NaN if none remains (e.g. a policy that estimates nothing)."""
+    opp = opponents(traj)
+    if not opp:
+        return NAN
     est = final_estimates(traj)
     truth = traj.omega_by_agent
-    errs = [abs(est[a] - truth[a]) for a in opponents(traj)
+    errs = [abs(est[a] - truth[a]) for a in opp
             if a in est and a in truth and np.isfinite(truth[a]) and np.isfinite(est[a])]
     return float(np.mean(errs)) if errs else NAN
 
@@ -227,27 +251,25 @@ def style_error(traj: Trajectory) -> float:
 def solver_failures(traj: Trajectory) -> int:
     """Solver failures in the episode: the largest ``solver_failures`` (a cumulative count) in
     the AV's decision records; 0 when the policy reports none."""
-    counts = [rec.get("solver_failures", 0) or 0 for rec in traj.decision_records()]
+    counts = [rec.get("solver_failures") or 0 for _, _, rec in traj.distinct_decisions()]
     return int(max(counts, default=0))
 
 
 def decision_ms(traj: Trajectory) -> np.ndarray:
-    """The AV policy's ``act`` wall-clock times (ms), one per step (NaN-free)."""
+    """The AV policy's ``act`` wall-clock times (ms), one per step, sorted (NaN-free)."""
     x = traj.decision_ms
-    return x[np.isfinite(x)]
+    return np.sort(x[np.isfinite(x)])
 
 
 def decision_ms_median(traj: Trajectory) -> float:
     """Median of the AV's per-step ``act`` latency (ms); NaN without timings."""
-    x = decision_ms(traj)
-    return float(np.median(x)) if x.size else NAN
+    return _quantile_sorted(decision_ms(traj), 0.5)
 
 
 def decision_ms_p95(traj: Trajectory) -> float:
-    """95th percentile (linear interpolation) of the AV's ``act`` latency (ms); NaN without
-    timings."""
-    x = decision_ms(traj)
-    return float(np.percentile(x, 95)) if x.size else NAN
+    """95th percentile (linear interpolation, as ``numpy.percentile``) of the AV's ``act``
+    latency (ms); NaN without timings."""
+    return _quantile_sorted(decision_ms(traj), 0.95)
 
 
 # ---------------------------------------------------------------------- everything
@@ -310,19 +332,23 @@ def metric_info(name: str) -> dict[str, Any]:
 
 def compute(traj: Trajectory) -> dict[str, float | bool | str | int]:
     """Every metric of the suite for one episode (keys: :data:`METRIC_INFO` plus
-    ``terminal_speed_<agent>`` for every MV)."""
+    ``terminal_speed_<agent>`` for every MV). Equal to calling each metric's function; the
+    shared intermediates (jerk, TTC samples, latencies) are computed once."""
+    abs_jerk = np.abs(jerk(traj))
+    ttc = np.minimum(ttc_samples(traj), TTC_CAP)
+    ms = decision_ms(traj)
     ahead_of, behind = _merge_neighbours(traj)
-    violations = comfort_violations(traj)
-    out: dict[str, Any] = {
-        "mean_jerk_mv": mean_jerk_mv(traj),
-        "max_jerk_mv": max_jerk_mv(traj),
-        "mean_jerk_av": mean_jerk_av(traj),
-        "max_jerk_av": max_jerk_av(traj),
+    violations = _violations(traj.a, abs_jerk)
+    return {
+        "mean_jerk_mv": _mean(abs_jerk[:, 1:]),
+        "max_jerk_mv": _max(abs_jerk[:, 1:]),
+        "mean_jerk_av": _mean(abs_jerk[:, 0]),
+        "max_jerk_av": _max(abs_jerk[:, 0]),
         "terminal_speed_tail": terminal_speed_tail(traj),
         **{f"terminal_speed_{a}": v for a, v in terminal_speeds(traj).items()},
         "collision": collision(traj),
-        "mean_ttc": mean_ttc(traj),
-        "min_ttc": min_ttc(traj),
+        "mean_ttc": _mean(ttc),
+        "min_ttc": _min(ttc),
         "merged": merged(traj),
         "merge_time": merge_time(traj),
         "merged_ahead_of": ahead_of,
@@ -332,11 +358,10 @@ def compute(traj: Trajectory) -> dict[str, float | bool | str | int]:
         "comfortable": violations == 0,
         "comfort_violations": violations,
         "solver_failures": solver_failures(traj),
-        "decision_ms_median": decision_ms_median(traj),
-        "decision_ms_p95": decision_ms_p95(traj),
+        "decision_ms_median": _quantile_sorted(ms, 0.5),
+        "decision_ms_p95": _quantile_sorted(ms, 0.95),
         "steps": traj.n_steps,
     }
-    return out
 
 
 def is_nan(x: Any) -> bool:

@@ -11,9 +11,11 @@ Arrays (``N = len(agents)``, ``av_0`` first, then ``mv_0 .. mv_{n-1}``):
   the initial state's, 0 in every scenario); ``y`` ``(T,)`` m, the AV's lateral offset;
   ``in_main`` ``(T, N)`` bool, lane occupancy (the vehicle occupies the main lane: MVs always, the
   AV from its merge on).
-* ``decisions`` ``(T,)`` str: the AV policy's ``last_decision`` after it acted on row ``k``'s
-  observation, JSON-encoded (``""``: the policy offers none, and always on the last row, where
-  nobody acts); :meth:`Trajectory.decision_records` decodes them.
+* Decisions: the AV policy's ``last_decision`` after it acted on row ``k``'s observation,
+  JSON-encoded, stored compactly as ``decision_table`` (the distinct texts, ``""`` first, then in
+  order of first appearance) and ``decision_index`` ``(T,)`` int (row ``k``'s entry). ``""``
+  means none: the policy offers no record, and always on the last row, where nobody acts.
+  ``decisions`` gives the per-row texts, :meth:`Trajectory.decision_records` the decoded dicts.
 * ``decision_ms`` ``(T,)`` float: wall-clock time of the AV policy's ``act`` on row ``k``'s
   observation, in ms (NaN on the last row). Timing is not physics: equality (``==``) ignores it.
 
@@ -30,7 +32,8 @@ NumPy scalars and arrays are converted to JSON numbers and lists.
 
 File format (:meth:`Trajectory.save`): one uncompressed ``.npz`` (NumPy's zip of ``.npy``
 arrays, readable with ``numpy.load(path)`` and no pickle): every array above under its own name,
-``decisions`` as a unicode array, ``omega_true``/``headway`` per MV, and ``meta.json``, a JSON
+``decision_table`` as a unicode array, ``decision_index`` as int32, ``omega_true``/``headway``
+per MV, and ``meta.json``, a JSON
 string with ``agents``, ``events``, ``crashed``, ``scenario``, ``seed``, ``dt``,
 ``conv_length``, ``av_policy``, ``mv_policy``, ``extra`` and ``format_version``. Floats are
 stored in binary, so ``Trajectory.load(traj.save(p)) == traj`` exactly.
@@ -41,7 +44,8 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import InitVar, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -68,6 +72,24 @@ def step_times(n_rows: int, dt: float = road.TS) -> np.ndarray:
     return np.round(np.arange(n_rows) * dt, 12)
 
 
+def _new_entry_rows(index: np.ndarray) -> np.ndarray:
+    """Rows where ``index`` first exceeds every earlier value (the previous maximum or 0)."""
+    prev = np.empty_like(index)
+    if index.size:
+        prev[0] = 0
+        np.maximum.accumulate(index[:-1], out=prev[1:])
+    return np.flatnonzero(index > prev)
+
+
+def _is_canonical(table: list[str], index: np.ndarray) -> bool:
+    """``table[0] == ""``, entries distinct, each used and numbered in order of first
+    appearance (entry ``i`` first appears after entry ``i - 1``)."""
+    if not table or table[0] != "" or len(set(table)) != len(table):
+        return False
+    rows = _new_entry_rows(index)
+    return index[rows].tolist() == list(range(1, len(table)))
+
+
 def encode_decision(decision: dict | None) -> str:
     """JSON text of one decision record (``""`` for none or an empty dict)."""
     if not decision:
@@ -81,7 +103,9 @@ class Trajectory:
 
     Built by :class:`Recorder` (and :func:`merge_marl.run_episode`), or by hand: only ``agents``,
     ``t``, ``s``, ``v``, ``a`` and ``y`` are required; ``in_main`` defaults to the occupancy
-    implied by ``events["merged"]``, ``decisions`` to none, ``decision_ms`` to NaN.
+    implied by ``events["merged"]``, the decisions to none, ``decision_ms`` to NaN. Decisions may
+    be given per row (``decisions=[json text or "", ...]``) or as ``decision_table`` plus
+    ``decision_index``; either way they are kept in the canonical compact form.
     """
 
     agents: list[str]
@@ -93,7 +117,8 @@ class Trajectory:
     in_main: np.ndarray | None = None
     events: dict[str, int] = field(default_factory=dict)
     crashed: list[str] = field(default_factory=list)
-    decisions: np.ndarray | list[str] | None = None
+    decision_table: list[str] | None = None
+    decision_index: np.ndarray | None = None
     decision_ms: np.ndarray | None = None
     scenario: str = ""
     seed: int | None = None
@@ -104,8 +129,9 @@ class Trajectory:
     av_policy: str = ""
     mv_policy: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    decisions: InitVar[Sequence[str] | None] = None
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, decisions: Sequence[str] | None) -> None:
         self.agents = [str(a) for a in self.agents]
         if not self.agents or self.agents[0] != "av_0":
             raise ValueError(f"agents must start with 'av_0', got {self.agents}")
@@ -139,12 +165,7 @@ class Trajectory:
         self.in_main = np.asarray(self.in_main, dtype=bool)
         if self.in_main.shape != (T, n):
             raise ValueError(f"in_main must have shape {(T, n)}, got {self.in_main.shape}")
-        if self.decisions is None:
-            self.decisions = np.full(T, "", dtype="<U1")
-        self.decisions = np.asarray(self.decisions, dtype=str)
-        if self.decisions.shape != (T,):
-            raise ValueError(f"decisions must have shape (T,) = {(T,)}, "
-                             f"got {self.decisions.shape}")
+        self._set_decisions(decisions, T)
         if self.decision_ms is None:
             self.decision_ms = np.full(T, np.nan)
         self.decision_ms = np.asarray(self.decision_ms, dtype=float)
@@ -163,6 +184,42 @@ class Trajectory:
         self.conv_length = float(self.conv_length)
         self.dt = float(self.dt)
         self._records: list[dict] | None = None
+        self._distinct: list[tuple[int, int, dict]] | None = None
+
+    def _set_decisions(self, texts: Sequence[str] | None, T: int) -> None:
+        """Store the decisions canonically: ``decision_table[0] == ""``, the other entries
+        distinct and in order of first appearance, so equal decisions give equal tables."""
+        if texts is not None:
+            if self.decision_table is not None or self.decision_index is not None:
+                raise ValueError("give decisions per row or as decision_table + decision_index, "
+                                 "not both")
+            texts = [str(x) for x in texts]
+            if len(texts) != T:
+                raise ValueError(f"decisions must hold one entry per row ({T}), "
+                                 f"got {len(texts)}")
+            table, index = [""], np.zeros(T, dtype=np.int32)
+            where = {"": 0}
+        else:
+            table = [""] if self.decision_table is None else [str(x) for x in self.decision_table]
+            index = (np.zeros(T, dtype=np.int32) if self.decision_index is None
+                     else np.asarray(self.decision_index, dtype=np.int32))
+            if index.shape != (T,):
+                raise ValueError(f"decision_index must have shape (T,) = {(T,)}, "
+                                 f"got {index.shape}")
+            if index.size and (index.min() < 0 or index.max() >= len(table)):
+                raise ValueError("decision_index points outside decision_table")
+            if _is_canonical(table, index):
+                self.decision_table, self.decision_index = table, index
+                return
+            texts = [table[i] for i in index.tolist()]
+            table, index, where = [""], np.zeros(T, dtype=np.int32), {"": 0}
+        for k, text in enumerate(texts):
+            i = where.get(text)
+            if i is None:
+                i = where[text] = len(table)
+                table.append(text)
+            index[k] = i
+        self.decision_table, self.decision_index = table, index
 
     # ------------------------------------------------------------------ views
     @property
@@ -194,14 +251,22 @@ class Trajectory:
     def decision_records(self) -> list[dict]:
         """The decoded decision record of every row (``{}`` where there is none)."""
         if self._records is None:
-            cache: dict[str, dict] = {}
-            out = []
-            for text in self.decisions.tolist():
-                if text not in cache:
-                    cache[text] = json.loads(text) if text else {}
-                out.append(cache[text])
-            self._records = out
+            parsed = [json.loads(text) if text else {} for text in self.decision_table]
+            self._records = [parsed[i] for i in self.decision_index.tolist()]
         return self._records
+
+    def distinct_decisions(self) -> list[tuple[int, int, dict]]:
+        """``(first row, last row, record)`` of every distinct non-empty decision record, in
+        order of first appearance (what the metrics scan: far fewer entries than rows)."""
+        if self._distinct is None:
+            index = self.decision_index
+            first = _new_entry_rows(index)  # canonical: entry i first appears at first[i - 1]
+            last = np.zeros(len(self.decision_table), dtype=np.int64)
+            np.maximum.at(last, index, np.arange(index.size))
+            records = self.decision_records()
+            self._distinct = [(int(f), int(last[i]), records[int(f)])
+                              for i, f in enumerate(first.tolist(), start=1)]
+        return self._distinct
 
     def to_frame(self):
         """Tidy ``pandas.DataFrame``, one row per (step, agent): ``step``, ``t`` (s), ``agent``,
@@ -234,7 +299,9 @@ class Trajectory:
             return False
         if self._meta() != other._meta():
             return False
-        names = [*_ARRAYS, "decisions"] + (["decision_ms"] if timing else [])
+        if self.decision_table != other.decision_table:
+            return False
+        names = [*_ARRAYS, "decision_index"] + (["decision_ms"] if timing else [])
         for name in names:
             x, y = getattr(self, name), getattr(other, name)
             if x.shape != y.shape or x.dtype.kind != y.dtype.kind:
@@ -268,8 +335,9 @@ class Trajectory:
         path = Path(path)
         if path.suffix != ".npz":
             path = path.with_name(path.name + ".npz")
-        arrays = {name: getattr(self, name) for name in (*_ARRAYS, "decision_ms")}
-        arrays["decisions"] = self.decisions
+        arrays = {name: getattr(self, name) for name in (*_ARRAYS, "decision_ms",
+                                                          "decision_index")}
+        arrays["decision_table"] = np.array(self.decision_table, dtype=str)
         arrays["meta.json"] = np.array(json.dumps(self._meta(), default=_json_default))
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp", dir=path.parent)
@@ -290,7 +358,9 @@ class Trajectory:
             if meta.get("format_version") != FORMAT_VERSION:
                 raise ValueError(f"{path}: unsupported trajectory format version "
                                  f"{meta.get('format_version')!r} (expected {FORMAT_VERSION})")
-            arrays = {name: data[name] for name in (*_ARRAYS, "decision_ms", "decisions")}
+            arrays: dict[str, Any] = {name: data[name]
+                                      for name in (*_ARRAYS, "decision_ms", "decision_index")}
+            arrays["decision_table"] = data["decision_table"].tolist()
         meta.pop("format_version")
         return cls(**meta, **arrays)
 
@@ -303,51 +373,80 @@ class Recorder:
     for ``max_steps`` steps, so recording a step is a handful of row copies.
     """
 
-    def __init__(self, agents: list[str], max_steps: int) -> None:
+    def __init__(self, agents: list[str], max_steps: int, n_slots: int | None = None) -> None:
+        """``agents``: the episode's agents (``av_0`` first); ``n_slots``: the world's array
+        width (default ``len(agents)``; padding slots beyond the agents are dropped)."""
         self.agents = list(agents)
-        n, rows = len(self.agents), max_steps + 1
-        self._s = np.empty((rows, n))
-        self._v = np.empty((rows, n))
-        self._a = np.empty((rows, n))
+        width, rows = n_slots or len(self.agents), max_steps + 1
+        # (rows, 1, width) buffers take a world's (1, width) arrays in one assignment each
+        self._s = np.empty((rows, 1, width))
+        self._v = np.empty((rows, 1, width))
+        self._a = np.empty((rows, 1, width))
         self._y = np.empty(rows)
-        self._merged = np.zeros(rows, dtype=bool)
         self._ms = np.full(rows, np.nan)
-        self._decisions: list[str] = []
+        self._index = np.zeros(rows, dtype=np.int32)
+        self._table: dict[str, int] = {"": 0}
         self._k = 0
+        self._last_i = 0
+        self._last_value: Any = None
 
     def record_state(self, world) -> None:
-        """Append the current state of ``world`` row 0."""
-        k, n = self._k, len(self.agents)
-        if k >= self._s.shape[0]:
-            raise RuntimeError("the recorder is full: more steps than max_steps")
-        self._s[k] = world.s[0, :n]
-        self._v[k] = world.v[0, :n]
-        self._a[k] = world.a[0, :n]
-        self._y[k] = world.y[0]
-        self._merged[k] = world.merged[0]
+        """Append the current state of ``world`` (a batch of one row). The AV's lane occupancy
+        is not copied per step: it follows from the world's (sticky) merge step at the end."""
+        k = self._k
+        try:
+            self._s[k] = world.s
+            self._v[k] = world.v
+            self._a[k] = world.a
+            self._y[k] = world.y[0]
+        except IndexError:
+            raise RuntimeError("the recorder is full: more steps than max_steps") from None
         self._k = k + 1
 
     def record_decision(self, decision: dict | None, seconds: float) -> None:
-        """The AV's decision record for the latest state and the wall time its ``act`` took."""
-        text = encode_decision(decision)
-        self._decisions.append(text)
-        self._ms[self._k - 1] = seconds * 1e3
+        """The AV's decision record for the latest state and the wall time its ``act`` took.
+
+        A record equal (``==``) to the previous one is stored as the previous one's text, so an
+        unchanged decision costs a comparison, not an encoding."""
+        if not decision:
+            i = 0
+        else:
+            try:
+                same = bool(decision == self._last_value)
+            except (ValueError, TypeError):  # e.g. NumPy arrays inside
+                same = False
+            if same:
+                i = self._last_i
+            else:
+                text = encode_decision(decision)
+                i = self._table.setdefault(text, len(self._table))
+                self._last_value = json.loads(text)
+            self._last_i = i
+        k = self._k - 1
+        self._index[k] = i
+        self._ms[k] = seconds * 1e3
 
     def finish(self, world, **meta: Any) -> Trajectory:
         """The trajectory of the rows recorded so far; events come from ``world``'s flags."""
         k, n = self._k, len(self.agents)
         last = k - 1
-        in_main = np.ones((k, n), dtype=bool)
-        in_main[:, 0] = self._merged[:k]
         events = {
             "collision": last if bool(world.collided[0]) else -1,
             "merged": int(world.merge_step[0]),
             "merge_failed": last if bool(world.merge_failed[0]) else -1,
         }
         crashed = [a for i, a in enumerate(self.agents) if world.crashed[0, i]]
-        decisions = self._decisions + [""] * (k - len(self._decisions))
-        return Trajectory(agents=self.agents, t=step_times(k), s=self._s[:k].copy(),
-                          v=self._v[:k].copy(), a=self._a[:k].copy(), y=self._y[:k].copy(),
-                          in_main=in_main, events=events, crashed=crashed,
-                          decisions=np.array(decisions, dtype=str),
+        return Trajectory(agents=self.agents, t=step_times(k), s=self._s[:k, 0, :n].copy(),
+                          v=self._v[:k, 0, :n].copy(), a=self._a[:k, 0, :n].copy(),
+                          y=self._y[:k].copy(), events=events, crashed=crashed,
+                          decision_table=list(self._table), decision_index=self._index[:k].copy(),
                           decision_ms=self._ms[:k].copy(), dt=road.TS, **meta)
+
+
+def _decision_texts(self: Trajectory) -> np.ndarray:
+    """``(T,)`` str: row ``k``'s decision record as JSON text (``""`` for none)."""
+    return np.array(self.decision_table, dtype=str)[self.decision_index]
+
+
+# per-row texts as a read-only view; ``decisions=`` stays the constructor's per-row input
+Trajectory.decisions = property(_decision_texts)  # type: ignore[assignment, method-assign]

@@ -89,3 +89,48 @@ def test_default_lane_occupancy_follows_the_merge_event():
     assert traj.in_main[:, 0].tolist() == [False, False, False, True, True]
     assert traj.in_main[:, 1].all()
     assert traj.event_step("merged") == 3 and traj.event_step("collision") is None
+
+
+def test_decisions_are_stored_compactly_and_canonically():
+    a, b = json.dumps({"decision": "yield"}), json.dumps({"decision": "merge"})
+    per_row = [a, a, b, "", a, b, ""]
+    traj = make_traj([-1.0, -20.0], [1.0, 1.0], rows=7, decisions=[
+        {"decision": "yield"}, {"decision": "yield"}, {"decision": "merge"}, {},
+        {"decision": "yield"}, {"decision": "merge"}, {}])
+    assert traj.decision_table == ["", a, b]
+    assert traj.decision_index.tolist() == [1, 1, 2, 0, 1, 2, 0]
+    assert traj.decisions.tolist() == per_row
+    assert [(f, last) for f, last, _ in traj.distinct_decisions()] == [(0, 4), (2, 5)]
+    # any table + index describing the same rows is stored the same way
+    other = Trajectory(agents=traj.agents, t=traj.t, s=traj.s, v=traj.v, a=traj.a, y=traj.y,
+                       decision_table=[b, "", a, "unused"], decision_index=[2, 2, 0, 1, 2, 0, 1])
+    assert other.decision_table == traj.decision_table and other == traj
+    with pytest.raises(ValueError, match="not both"):
+        Trajectory(agents=traj.agents, t=traj.t, s=traj.s, v=traj.v, a=traj.a, y=traj.y,
+                   decisions=per_row, decision_table=["", a], decision_index=[0] * 7)
+    with pytest.raises(ValueError, match="outside decision_table"):
+        Trajectory(agents=traj.agents, t=traj.t, s=traj.s, v=traj.v, a=traj.a, y=traj.y,
+                   decision_table=[""], decision_index=[1] * 7)
+
+
+def test_recorder_reuses_unchanged_decisions_and_encodes_changes():
+    from merge_marl.trajectory import Recorder
+
+    env = merge_marl.parallel_env("S1", max_cycles=5)
+    env.reset(seed=0)
+    rec = Recorder(list(env.agents), 5)
+    rec.record_state(env.world)
+    shared = {"omega_hat": {"mv_2": 0.5}}
+    for k in range(5):
+        if k == 2:
+            shared["omega_hat"]["mv_2"] = 0.6  # mutated in place: must be noticed
+        rec.record_decision(shared if k != 3 else None, 0.001)
+        env.step({a: [0.0, 0.0] if a == "av_0" else [0.0] for a in env.agents})
+        rec.record_state(env.world)
+    traj = rec.finish(env.world)
+    hats = [r.get("omega_hat", {}).get("mv_2") for r in traj.decision_records()]
+    assert hats == [0.5, 0.5, 0.6, None, 0.6, None]
+    assert len(traj.decision_table) == 3
+    np.testing.assert_allclose(traj.decision_ms[:5], 1.0)
+    with pytest.raises(RuntimeError, match="full"):
+        rec.record_state(env.world)
