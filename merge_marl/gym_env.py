@@ -474,4 +474,13 @@ def vector_env(num_envs: int, scenario: str | AnyScenario | dict = "S1",
     return MergeVectorEnv(num_envs, scenario, **kwargs)
 
 
-__all__ = ["MergeAVEnv", "MergeVectorEnv", "av_env", "vector_env"]
+__all__ = ["ENV_ID", "MergeAVEnv", "MergeVectorEnv", "av_env", "vector_env"]
+
+
+#: Gymnasium id: ``gymnasium.make(ENV_ID, scenario=...)`` builds :class:`MergeAVEnv`,
+#: ``gymnasium.make_vec(ENV_ID, num_envs, scenario=...)`` builds :class:`MergeVectorEnv`
+#: (importing ``merge_marl.gym_env`` registers it; ``"merge_marl.gym_env:" + ENV_ID`` does both).
+ENV_ID = "merge_marl/MergeAV-v0"
+if ENV_ID not in gymnasium.registry:
+    gymnasium.register(ENV_ID, entry_point="merge_marl.gym_env:MergeAVEnv",
+                       vector_entry_point="merge_marl.gym_env:MergeVectorEnv")

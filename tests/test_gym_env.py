@@ -291,3 +291,17 @@ def test_av_env_reproduces_run_episode(scenario, seed):
     np.testing.assert_array_equal(np.array(s), ep.trajectory.s)
     np.testing.assert_array_equal(np.array(v), ep.trajectory.v)
     np.testing.assert_array_equal(np.array(y), ep.trajectory.y)
+
+
+def test_gymnasium_registration_make_and_make_vec():
+    import gymnasium
+
+    env = gymnasium.make(gym_env.ENV_ID, scenario="S3")
+    np.testing.assert_array_equal(env.reset(seed=3)[0], av_env("S3").reset(seed=3)[0])
+    venv = gymnasium.make_vec(gym_env.ENV_ID, num_envs=3, scenario="S3")
+    assert isinstance(venv, gym_env.MergeVectorEnv)
+    np.testing.assert_array_equal(venv.reset(seed=0)[0], vector_env(3, "S3").reset(seed=0)[0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # advice about asymmetric boxes
+        # with a spec, check_env also exercises the render modes
+        check_env(gymnasium.make(gym_env.ENV_ID, render_mode="rgb_array").unwrapped)
