@@ -134,8 +134,8 @@ class MergeAVEnv(gymnasium.Env):
         super().close()
 
 
-def av_env(scenario: str | AnyScenario | dict = "S1", mv_policy: str = "idm",
-           **kwargs: Any) -> MergeAVEnv:
+def av_env(scenario: str | AnyScenario | dict = "S1",
+           mv_policy: str | Callable[..., Policy] = "idm", **kwargs: Any) -> MergeAVEnv:
     """The single-agent Gymnasium env (:class:`MergeAVEnv`); ``kwargs``: ``max_cycles``,
     ``render_mode``, ``mv_kwargs`` and scenario field overrides."""
     return MergeAVEnv(scenario, mv_policy=mv_policy, **kwargs)
