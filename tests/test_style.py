@@ -1,0 +1,73 @@
+"""Online style estimator (Algorithm 3): unit behaviour, guards, and accuracy against IDM MVs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import merge_marl
+from merge_marl.policies.egt import EGTPolicy
+from merge_marl.policies.style import StyleEstimator
+
+
+def test_algorithm3_updates_and_consistency_updates():
+    est = StyleEstimator(accel_band=0.1, confirm=1)
+    assert est.estimate(3) == 0.5 and est.bounds(3) == (0.0, 1.0)
+    # predicted Accelerate (estimate 0.5 > thr 0.3) but it did not speed up: k_u = thr
+    assert est.observe(3, -0.5, threshold=0.3)
+    assert est.bounds(3) == (0.0, 0.3) and est.estimate(3) == pytest.approx(0.15)
+    assert est.history[-1]["predicted"] == "accelerate"
+    # predicted Yield (0.15 < thr 0.2) and it sped up: k_l = thr
+    assert est.observe(3, 0.8, threshold=0.2)
+    assert est.bounds(3) == (0.2, 0.3)
+    # consistent evidence tightens: accelerating at thr 0.25 -> k_l = 0.25
+    assert est.observe(3, 0.8, threshold=0.25)
+    assert est.bounds(3) == (0.25, 0.3)
+
+
+def test_guards_dead_band_confirmation_crossing_and_unexplainable():
+    est = StyleEstimator(accel_band=0.1, confirm=2)
+    assert not est.observe(1, 0.05, 0.4)          # inside the dead band
+    assert not est.observe(1, 0.5, 0.4)           # first sighting: not confirmed yet
+    assert est.observe(1, 0.5, 0.4)               # confirmed
+    assert est.bounds(1) == (0.4, 1.0)
+    assert not est.observe(1, 0.5, 1.2) and not est.observe(1, 0.5, 1.2)  # thr >= 1: ignored
+    assert est.ignored == 2 and est.bounds(1) == (0.4, 1.0)
+    # yielding at thr 0.3 would cross (k_u = 0.3 < k_l = 0.4): newest wins, k_l back to 0
+    est.observe(1, -1.0, 0.3)
+    assert est.observe(1, -1.0, 0.3)
+    assert est.bounds(1) == (0.0, 0.3) and est.resets == 1
+    with pytest.raises(ValueError, match="confirm"):
+        StyleEstimator(confirm=0)
+    with pytest.raises(ValueError, match="response"):
+        est.observe_response(1, "brake", 0.3)
+
+
+def _final_bounds(omega: float, seed: int):
+    ep = merge_marl.run_episode("S1", EGTPolicy(), seed, mv_kwargs={"omega": omega})
+    recs = [r for r in ep.trajectory.decision_records() if r]  # the terminal row is empty
+    return recs[-1].get("omega_bounds", {})
+
+
+@pytest.fixture(scope="module")
+def accuracy():
+    """Per true omega: list over seeds of (truth inside all final bounds, sides all right)."""
+    out = {}
+    for omega in (0.15, 0.35, 0.65, 0.85):
+        rows = []
+        for seed in range(10):
+            bounds = {a: b for a, b in _final_bounds(omega, seed).items() if b != [0.0, 1.0]}
+            inside = all(lo <= omega <= hi for lo, hi in bounds.values())
+            side = all(((lo + hi) / 2 > 0.5) == (omega > 0.5) for lo, hi in bounds.values())
+            rows.append((inside, side, len(bounds)))
+        out[omega] = rows
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("omega", [0.15, 0.35, 0.65, 0.85])
+def test_estimator_against_idm_mvs(accuracy, omega):
+    rows = accuracy[omega]
+    assert np.mean([r[2] > 0 for r in rows]) >= 0.9, "the estimator learned nothing"
+    assert np.mean([r[0] for r in rows]) >= 0.9
+    assert np.mean([r[1] for r in rows]) >= 0.9
