@@ -122,8 +122,10 @@ def test_perceive_matches_mv_observations_and_covers_what_idm_reads():
     assert ref[1].any()  # some MVs were challenged by the AV: the reactive branch ran
 
 
-def test_gap_rule_mv_kwargs_match():
-    _run_both("S1", 2, seed=5, steps=400, until_first_end=True, mv_kwargs={"rule": "gap"})
+@pytest.mark.parametrize("mv_kwargs", [{"rule": "gap"}, {"reaction_delay": 0.0},
+                                       {"reaction_delay": 0.3, "omega": 0.9}])
+def test_mv_kwargs_match(mv_kwargs):
+    _run_both("S1", 2, seed=5, steps=400, until_first_end=True, mv_kwargs=mv_kwargs)
 
 
 def test_bit_identical_across_batch_sizes(monkeypatch):
