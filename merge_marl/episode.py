@@ -2,7 +2,9 @@
 
 The AV is driven by ``av_policy`` (a registered name or an instance); every MV by its own
 instance of ``mv_policy`` built with that MV's IDM time headway from the scenario instance
-(``env.instance.headway``). The AV never sees the styles: it gets its observation only. Every
+(``env.instance.headway``). The trajectory's ``omega_true`` is each MV policy's ``omega`` when it
+has one (so an ``omega`` override in ``mv_kwargs`` is the recorded truth), else the scenario's
+``omega(T)``. The AV never sees the styles: it gets its observation only. Every
 policy is reset with ``(agent, seed)``. Each step the AV's ``last_decision`` (when it has one) is
 handed to the env for rendering and recorded; its ``act`` is timed with ``time.perf_counter``
 and the latency kept apart from the physics.
@@ -99,7 +101,9 @@ def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, see
         obs, _, _, _, _ = env.step(actions)
         recorder.record_state(env.world)
 
-    traj = recorder.finish(env.world, scenario=inst.name, seed=seed, omega_true=inst.omega,
+    # the style each MV actually drives with (an ``omega`` override in mv_kwargs included)
+    omega = [float(getattr(p, "omega", w)) for p, w in zip(mvs.values(), inst.omega, strict=True)]
+    traj = recorder.finish(env.world, scenario=inst.name, seed=seed, omega_true=omega,
                            headway=inst.headway, conv_length=inst.conv_length,
                            av_policy=_policy_name(av_policy), mv_policy=_policy_name(mv_policy))
     env.close()

@@ -5,13 +5,13 @@ off-screen Agg canvas (no window ever opens, whatever ``MPLBACKEND`` says) in si
 
 (a) AV speed (m/s) over time; (b) longitudinal distance ``s_MV - s_AV`` (m) from the AV to each
 MV (positive: the MV is ahead); (c) the merging sequence: each vehicle's place in the priority
-order (1 = first through the merge), taken from the AV's decision records (``priority``) when it
-publishes them and otherwise from projected arrival at the merge point at current speeds
-(:func:`merging_order`); (d) the AV's estimate of each MV's driving style ``omega_hat`` (solid,
-with its bounds shaded when recorded) and the true value (dashed); (e) the space-time diagram,
-``s`` over ``t`` for every vehicle (the AV dotted until it merges); (f) the AV's lateral offset
-``y`` (m) with the main-lane threshold. Panels work when the AV policy records no decisions (a
-constant-speed AV): (d) then shows the true styles only and says so.
+order (1 = first through the merge), from the AV's decision records (``queue``, or
+``priority``) when it publishes them, otherwise from projected arrival at the merge point at
+current speeds (:func:`merging_order`); (d) the AV's estimate ``omega_hat`` of each MV's driving
+style (solid, its bounds shaded when recorded) and the true value (dashed); (e) the space-time
+diagram, ``s`` over ``t`` for every vehicle (the AV dotted until it merges); (f) the AV's lateral
+offset ``y`` (m) with the main-lane threshold. Panels work when the AV policy records no
+decisions (a constant-speed AV): (d) then shows the true styles only and says so.
 """
 
 from __future__ import annotations
@@ -54,14 +54,16 @@ def merging_order(traj: Trajectory) -> np.ndarray:
 
 
 def _recorded_order(traj: Trajectory) -> np.ndarray | None:
-    """Ranks from the decision records' ``priority`` lists (None if no record has one)."""
+    """Ranks from the decision records' ``queue`` (or ``priority``) lists, first to merge
+    first; None if no record has one."""
     recs = traj.decision_records()
-    if not any("priority" in r for r in recs):
+    key = next((k for k in ("queue", "priority") if any(k in r for r in recs)), None)
+    if key is None:
         return None
     rank = np.full(traj.s.shape, np.nan)
     col = {a: i for i, a in enumerate(traj.agents)}
     for k, r in enumerate(recs):
-        for place, agent in enumerate(r.get("priority") or (), start=1):
+        for place, agent in enumerate(r.get(key) or (), start=1):
             if agent in col:
                 rank[k, col[agent]] = place
     return rank

@@ -23,11 +23,13 @@ Events (``events``): step index (row) of ``"collision"``, ``"merged"`` and ``"me
 ``-1`` when it did not happen; ``crashed`` lists the agents involved in a collision.
 
 Decision records (what planners put in ``last_decision``; every key optional, others kept):
-``opponent`` (agent id of the MV the AV plays against, or None), ``p``/``q`` (the ESS or
-equilibrium ``p*``, ``q*``), ``ess`` (the ESS corner, e.g. ``"(0, 1)"``, or ``"none"``),
-``decision`` (``"merge"``/``"yield"``), ``omega_hat`` (``{mv agent: estimate}``),
-``omega_bounds`` (``{mv agent: [lower, upper]}``), ``priority`` (agent ids in queue order, first
-to arrive first) and ``solver_failures`` (the policy's *cumulative* count in the episode).
+``opponent`` (agent id of the MV the AV plays against, or None), ``p_star``/``q_star`` (the
+ESS or equilibrium), ``ess`` (the ESS corner or ``"none"``), ``decision`` (``"merge"``/
+``"yield"``), ``omega_hat`` (``{mv agent: estimate}``), ``omega_bounds`` (``{mv agent: [lower,
+upper]}``), ``queue`` (agent ids in priority order, first to merge first; ``priority`` is read
+too) and ``solver_failures`` (the policy's *cumulative* count in the episode). The metrics read
+``opponent``, ``omega_hat`` and ``solver_failures``; the episode figure ``queue``,
+``omega_hat`` and ``omega_bounds``.
 NumPy scalars and arrays are converted to JSON numbers and lists.
 
 File format (:meth:`Trajectory.save`): one uncompressed ``.npz`` (NumPy's zip of ``.npy``

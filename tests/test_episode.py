@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 import pytest
-from merge_marl.policies.idm import IDMPolicy
 
 import merge_marl
 from merge_marl.metrics import TIMING_METRICS
+from merge_marl.policies.idm import IDMPolicy
 from merge_marl.scenario import get_scenario, omega_from_headway
 
 TABLE_II_D = [173.2, 147.4, 121.6, 85.5, 70.0]
@@ -164,3 +164,11 @@ def test_random_family_and_class_policies():
     assert n_mv == len(ep.trajectory.headway) >= 2
     assert all(f"terminal_speed_mv_{i}" in ep.metrics for i in range(n_mv))
     assert ep.trajectory.av_policy == "ConstantSpeedPolicy"
+
+
+def test_omega_override_is_the_recorded_truth():
+    ep = merge_marl.run_episode("S1", "constant-speed", 0, mv_kwargs={"omega": 0.15},
+                                duration_s=1.0)
+    assert ep.trajectory.omega_true.tolist() == [0.15] * 5
+    plain = merge_marl.run_episode("S1", "constant-speed", 0, duration_s=1.0).trajectory
+    np.testing.assert_array_equal(plain.omega_true, omega_from_headway(plain.headway))

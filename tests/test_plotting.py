@@ -51,7 +51,7 @@ def test_figure_with_decision_records(tmp_path):
         decisions.append({"opponent": "mv_1", "decision": "merge" if k > 30 else "yield",
                           "omega_hat": {"mv_1": 0.5 + 0.2 * k / T},
                           "omega_bounds": {"mv_1": [0.5 - width, 0.5 + width]},
-                          "priority": ["mv_1", "av_0", "mv_0"] if k < 30
+                          "queue": ["mv_1", "av_0", "mv_0"] if k < 30
                           else ["av_0", "mv_1", "mv_0"]})
     decisions.append({})
     traj = make_traj([-60.0, -90.0, -50.0], [10.0, 10.0, 9.0], rows=T, decisions=decisions,
