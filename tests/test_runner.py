@@ -46,6 +46,15 @@ def test_local_processes_give_the_identical_table(serial_table):
                                   check_exact=True)
 
 
+def test_an_mpc_planner_gives_the_identical_table_in_processes():
+    # CVXPY + Clarabel solves in fresh spawned interpreters reproduce the serial bits
+    tasks = make_tasks(["ne-mpc"], ["S1"], [0, 1], SHORT)
+    serial = run_sweep(tasks, workers=1).frame()
+    assert (serial["error"] == "").all(), serial["error"].tolist()
+    parallel = run_sweep(tasks[::-1], workers=2).frame().iloc[::-1].reset_index(drop=True)
+    pd.testing.assert_frame_equal(comparable(parallel), comparable(serial), check_exact=True)
+
+
 def test_dask_localcluster_gives_the_identical_table(serial_table):
     from distributed import Client, LocalCluster
 
