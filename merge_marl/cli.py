@@ -26,7 +26,8 @@ class UsageError(ValueError):
 def policy_table(role: str | None = None) -> list[dict[str, str]]:
     """Every registered policy as ``{name, role, description, source}``; a policy whose module
     fails to import is listed with role ``"?"`` and the error as its description."""
-    from merge_marl.policy import _entry_points, list_policies, policy_info
+    from merge_marl.policy import _entry_points, list_policies
+    from merge_marl.runner import load_factory
 
     eps = _entry_points()
     out = []
@@ -35,7 +36,10 @@ def policy_table(role: str | None = None) -> list[dict[str, str]]:
         dist = getattr(getattr(ep, "dist", None), "name", None) if ep is not None else None
         source = "runtime" if ep is None else (dist or "entry point")
         try:
-            info = dict(policy_info(name))
+            factory = load_factory(name)  # not policy_info: see runner._policy_arg
+            doc = (getattr(factory, "description", None)
+                   or (factory.__doc__ or "").strip().split("\n")[0])
+            info = {"name": name, "role": getattr(factory, "role", "av"), "description": doc}
         except Exception as exc:  # listed, not hidden
             info = {"name": name, "role": "?",
                     "description": f"FAILED TO LOAD: {type(exc).__name__}: {exc}"}

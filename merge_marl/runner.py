@@ -117,6 +117,17 @@ def _plain(value: Any) -> Any:
     return value
 
 
+def load_factory(name: str) -> Any:
+    """The loaded factory registered under ``name`` (see :func:`_policy_arg` for why this does
+    not rely on :func:`merge_marl.policy.get_factory` alone)."""
+    target = _policy_arg(name)
+    if isinstance(target, str):
+        from merge_marl.policy import get_factory
+
+        return get_factory(name)
+    return target
+
+
 def _policy_arg(name: str) -> Any:
     """``name`` itself when :func:`merge_marl.policy.make_policy` can build it, else the loaded
     factory. Once the ``importlib_metadata`` backport is imported (Dask does),
@@ -128,7 +139,13 @@ def _policy_arg(name: str) -> Any:
     target = get_factory(name)
     if isinstance(target, type) or not (hasattr(target, "load") and hasattr(target, "group")):
         return name
-    return target.load()
+    try:
+        return target.load()
+    except Exception as exc:  # the same message as merge_marl.policy's own loader
+        from merge_marl.policy import PolicyLoadError
+
+        raise PolicyLoadError(f"policy {name!r} (entry point {target.value!r}) failed to "
+                              f"load: {type(exc).__name__}: {exc}") from exc
 
 
 def episode_for(policy: str, scenario: str, seed: int, mv_policy: str = "idm",

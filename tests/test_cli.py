@@ -88,6 +88,16 @@ def test_list_shows_builtins_scenarios_and_the_plugin(plugin_site):
         assert any(line.split()[:1] == [sc] and len(line.split()) > 2 for line in lines)
 
 
+def test_roles_survive_the_importlib_metadata_backport():
+    # Dask imports the backport, after which importlib.metadata.entry_points() returns its
+    # EntryPoint class; the CLI must still load entry points and read their roles
+    import importlib_metadata  # noqa: F401
+
+    roles = {r["name"]: r["role"] for r in cli.policy_table()}
+    assert roles["idm"] == "mv" and roles["constant-speed"] == "av"
+    assert "idm" not in cli.default_av_policies()
+
+
 # ---------------------------------------------------------------------------- leaderboard
 def test_leaderboard_outputs_exist_and_parse(plugin_site, tmp_path):
     out = tmp_path / "res"
