@@ -236,13 +236,14 @@ def render_episode(scenario: str, policy: str, seed: int, out: Path, every: int 
     from PIL import Image
 
     from merge_marl.merge_env import parallel_env
-    from merge_marl.policy import make_policy
+    from merge_marl.runner import load_factory
 
     env = parallel_env(scenario, render_mode="rgb_array", **overrides)
     obs, _ = env.reset(seed=seed)
     agents = list(env.agents)
-    av = make_policy(policy)
-    mvs = {a: make_policy(mv_policy, headway=float(h))
+    av_factory, mv_factory = load_factory(policy), load_factory(mv_policy)
+    av = av_factory()
+    mvs = {a: mv_factory(headway=float(h))
            for a, h in zip(agents[1:], env.instance.headway, strict=True)}
     av.reset("av_0", seed)
     for a, p in mvs.items():
