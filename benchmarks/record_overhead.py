@@ -87,12 +87,10 @@ def component_cost() -> tuple[float, float]:
     steps = env.horizon
     clock = CLOCK
     t0 = clock()
-    rec = Recorder(list(env.agents), steps, n_slots=env.world.n_slots)
-    rec.record_state(env.world)
+    rec = Recorder(list(env.agents), steps, world=env.world)
     for _ in range(steps):
         env.set_av_decision(av.last_decision)
-        rec.record_decision(av.last_decision, 1e-6)
-        rec.record_state(env.world)
+        rec.record_step(env.world, av.last_decision, 1e-6)
     traj = rec.finish(env.world, scenario=SCENARIO, seed=SEED)
     t1 = clock()
     metrics.compute(traj)

@@ -85,8 +85,8 @@ def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, see
         policy.reset(agent, seed)
 
     has_decision = hasattr(av, "last_decision")
-    recorder = Recorder(agents, env.horizon, n_slots=env.world.n_slots)
-    recorder.record_state(env.world)
+    recorder = Recorder(agents, env.horizon, world=env.world)
+    record = recorder.record_step
     clock = time.perf_counter
     while env.agents:
         t0 = clock()
@@ -95,11 +95,10 @@ def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, see
         decision = av.last_decision if has_decision else None
         if has_decision:
             env.set_av_decision(decision)
-        recorder.record_decision(decision, elapsed)
         actions = {agent: policy.act(obs[agent]) for agent, policy in mvs.items()}
         actions["av_0"] = av_action
         obs, _, _, _, _ = env.step(actions)
-        recorder.record_state(env.world)
+        record(env.world, decision, elapsed)
 
     # the style each MV actually drives with (an ``omega`` override in mv_kwargs included)
     omega = [float(getattr(p, "omega", w)) for p, w in zip(mvs.values(), inst.omega, strict=True)]

@@ -368,81 +368,98 @@ class Trajectory:
 
 
 class Recorder:
-    """Fills a :class:`Trajectory` from row 0 of a running env's :class:`~merge_marl.world.World`.
+    """Fills a :class:`Trajectory` from a running env's :class:`~merge_marl.world.World` (a
+    batch of one: the PettingZoo env's).
 
-    Call :meth:`record_state` after ``reset`` and after every ``step``, :meth:`record_decision`
-    each step between them (after the AV acted), then :meth:`finish`. Buffers are preallocated
-    for ``max_steps`` steps, so recording a step is a handful of row copies.
+    ``Recorder(agents, max_steps, world=world)`` records the initial state; after every env
+    step call :meth:`record_step` with the world, the AV's decision record for the step and the
+    seconds its ``act`` took; then :meth:`finish`. A step costs three raw byte copies of the
+    world's ``s``, ``v``, ``a`` rows (``ndarray.tobytes``, exact and the cheapest copy NumPy
+    offers for a handful of floats), a float, and a dict comparison for the decision.
     """
 
-    def __init__(self, agents: list[str], max_steps: int, n_slots: int | None = None) -> None:
-        """``agents``: the episode's agents (``av_0`` first); ``n_slots``: the world's array
-        width (default ``len(agents)``; padding slots beyond the agents are dropped)."""
+    def __init__(self, agents: list[str], max_steps: int, world=None) -> None:
+        """``agents``: the episode's agents (``av_0`` first; padding slots of a wider world are
+        dropped); ``max_steps``: the most steps to accept; ``world``: record its current state
+        as row 0 (or call :meth:`record_state`)."""
         self.agents = list(agents)
-        width, rows = n_slots or len(self.agents), max_steps + 1
-        # (rows, 1, width) buffers take a world's (1, width) arrays in one assignment each
-        self._s = np.empty((rows, 1, width))
-        self._v = np.empty((rows, 1, width))
-        self._a = np.empty((rows, 1, width))
-        self._y = np.empty(rows)
-        self._ms = np.full(rows, np.nan)
-        self._index = np.zeros(rows, dtype=np.int32)
+        self._max_rows = max_steps + 1
+        self._rows: list[bytes] = []
+        self._ys: list[float] = []
+        self._ms: list[float] = []
+        self._index: list[int] = []
         self._table: dict[str, int] = {"": 0}
-        self._k = 0
         self._last_i = 0
         self._last_value: Any = None
+        self._width = 0
+        if world is not None:
+            self.record_state(world)
 
     def record_state(self, world) -> None:
-        """Append the current state of ``world`` (a batch of one row). The AV's lane occupancy
-        is not copied per step: it follows from the world's (sticky) merge step at the end."""
-        k = self._k
-        try:
-            self._s[k] = world.s
-            self._v[k] = world.v
-            self._a[k] = world.a
-            self._y[k] = world.y[0]
-        except IndexError:
-            raise RuntimeError("the recorder is full: more steps than max_steps") from None
-        self._k = k + 1
+        """Append the current state of ``world`` as the next row. The AV's lane occupancy is not
+        copied: it follows from the world's (sticky) merge step."""
+        if not self._rows:
+            shape = world.s.shape
+            if len(shape) != 2 or shape[0] != 1 or shape[1] < len(self.agents):
+                raise ValueError(f"the recorder takes a world of one row holding the "
+                                 f"{len(self.agents)} agents, got arrays of shape {shape}")
+            if not all(x.dtype == np.float64 for x in (world.s, world.v, world.a, world.y)):
+                raise ValueError("the recorder expects float64 world arrays")
+            self._width = shape[1]
+        elif len(self._rows) >= self._max_rows:
+            raise RuntimeError("the recorder is full: more steps than max_steps")
+        self._rows.append(world.s.tobytes() + world.v.tobytes() + world.a.tobytes())
+        self._ys.append(world.y.item(0))
 
-    def record_decision(self, decision: dict | None, seconds: float) -> None:
-        """The AV's decision record for the latest state and the wall time its ``act`` took.
+    def record_step(self, world, decision: dict | None, seconds: float) -> None:
+        """One env step: the AV's decision record and ``act`` wall time (s) on the latest row's
+        observation, then the new state of ``world``.
 
-        A record equal (``==``) to the previous one is stored as the previous one's text, so an
+        A record equal (``==``) to the previous one is stored as the previous one's entry, so an
         unchanged decision costs a comparison, not an encoding."""
         if not decision:
             i = 0
         else:
             try:
-                same = bool(decision == self._last_value)
+                same = decision == self._last_value
             except (ValueError, TypeError):  # e.g. NumPy arrays inside
                 same = False
-            if same:
+            if same is True:
                 i = self._last_i
             else:
                 text = encode_decision(decision)
                 i = self._table.setdefault(text, len(self._table))
                 self._last_value = json.loads(text)
-            self._last_i = i
-        k = self._k - 1
-        self._index[k] = i
-        self._ms[k] = seconds * 1e3
+                self._last_i = i
+        self._index.append(i)
+        self._ms.append(seconds)
+        if len(self._rows) >= self._max_rows:
+            raise RuntimeError("the recorder is full: more steps than max_steps")
+        self._rows.append(world.s.tobytes() + world.v.tobytes() + world.a.tobytes())
+        self._ys.append(world.y.item(0))
 
     def finish(self, world, **meta: Any) -> Trajectory:
         """The trajectory of the rows recorded so far; events come from ``world``'s flags."""
-        k, n = self._k, len(self.agents)
+        k, n = len(self._rows), len(self.agents)
         last = k - 1
+        state = np.frombuffer(b"".join(self._rows), dtype=np.float64).reshape(k, 3, self._width)
         events = {
             "collision": last if bool(world.collided[0]) else -1,
             "merged": int(world.merge_step[0]),
             "merge_failed": last if bool(world.merge_failed[0]) else -1,
         }
         crashed = [a for i, a in enumerate(self.agents) if world.crashed[0, i]]
-        return Trajectory(agents=self.agents, t=step_times(k), s=self._s[:k, 0, :n].copy(),
-                          v=self._v[:k, 0, :n].copy(), a=self._a[:k, 0, :n].copy(),
-                          y=self._y[:k].copy(), events=events, crashed=crashed,
-                          decision_table=list(self._table), decision_index=self._index[:k].copy(),
-                          decision_ms=self._ms[:k].copy(), dt=road.TS, **meta)
+        # decisions and latency belong to the rows acted on: every row but the last
+        index = np.zeros(k, dtype=np.int32)
+        index[:len(self._index)] = self._index
+        ms = np.full(k, np.nan)
+        ms[:len(self._ms)] = self._ms
+        ms *= 1e3
+        return Trajectory(agents=self.agents, t=step_times(k), s=state[:, 0, :n].copy(),
+                          v=state[:, 1, :n].copy(), a=state[:, 2, :n].copy(),
+                          y=np.array(self._ys), events=events, crashed=crashed,
+                          decision_table=list(self._table), decision_index=index,
+                          decision_ms=ms, dt=road.TS, **meta)
 
 
 def _decision_texts(self: Trajectory) -> np.ndarray:

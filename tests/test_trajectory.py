@@ -118,15 +118,13 @@ def test_recorder_reuses_unchanged_decisions_and_encodes_changes():
 
     env = merge_marl.parallel_env("S1", max_cycles=5)
     env.reset(seed=0)
-    rec = Recorder(list(env.agents), 5)
-    rec.record_state(env.world)
+    rec = Recorder(list(env.agents), 5, world=env.world)
     shared = {"omega_hat": {"mv_2": 0.5}}
     for k in range(5):
         if k == 2:
             shared["omega_hat"]["mv_2"] = 0.6  # mutated in place: must be noticed
-        rec.record_decision(shared if k != 3 else None, 0.001)
         env.step({a: [0.0, 0.0] if a == "av_0" else [0.0] for a in env.agents})
-        rec.record_state(env.world)
+        rec.record_step(env.world, shared if k != 3 else None, 0.001)
     traj = rec.finish(env.world)
     hats = [r.get("omega_hat", {}).get("mv_2") for r in traj.decision_records()]
     assert hats == [0.5, 0.5, 0.6, None, 0.6, None]
