@@ -54,11 +54,27 @@ def register_policy(name: str, factory: Callable[..., Policy], *, overwrite: boo
     _runtime[name] = factory
 
 
-def _entry_points() -> dict[str, metadata.EntryPoint]:
-    return {ep.name: ep for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
+class _EntryPoint:
+    """A registered entry point, loaded on first use. (Wrapped rather than type-checked: once
+    the ``importlib_metadata`` backport is imported, e.g. by Dask, entry points come back as the
+    backport's class, not ``importlib.metadata.EntryPoint``.)"""
+
+    def __init__(self, ep: Any) -> None:
+        self.ep = ep
+
+    def load(self, name: str) -> Callable[..., Policy]:
+        try:
+            return self.ep.load()
+        except Exception as exc:  # a broken plug-in must say which one it is
+            raise PolicyLoadError(f"policy {name!r} (entry point {self.ep.value!r}) failed to "
+                                  f"load: {type(exc).__name__}: {exc}") from exc
 
 
-def _registry() -> dict[str, Callable[..., Policy] | metadata.EntryPoint]:
+def _entry_points() -> dict[str, _EntryPoint]:
+    return {ep.name: _EntryPoint(ep) for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def _registry() -> dict[str, Callable[..., Policy] | _EntryPoint]:
     reg: dict[str, Any] = dict(_entry_points())
     reg.update(_runtime)
     return reg
@@ -79,13 +95,7 @@ def get_factory(name: str) -> Callable[..., Policy]:
     if name not in reg:
         raise UnknownPolicyError(f"unknown policy {name!r}; registered policies: {sorted(reg)}")
     target = reg[name]
-    if isinstance(target, metadata.EntryPoint):
-        try:
-            return target.load()
-        except Exception as exc:  # a broken plug-in must say which one it is
-            raise PolicyLoadError(f"policy {name!r} (entry point {target.value!r}) failed to "
-                                  f"load: {type(exc).__name__}: {exc}") from exc
-    return target
+    return target.load(name) if isinstance(target, _EntryPoint) else target
 
 
 def policy_info(name: str) -> dict[str, str]:
