@@ -5,8 +5,13 @@ Accelerate (column 1)}. Payoffs are negated costs ``U = -J_av``, ``V = -J_mv`` w
 
     J_i = omega_i * J_eff,i + (1 - omega_i) * J_comf,i + omega_s * J_safe
 
-* ``J_eff,i = t_i`` (s): going first (AV Merge / MV Accelerate) means arriving ``T`` s before the
-  opponent, ``t_i = d_-i / v_-i - T``; yielding, ``t_i = d_-i / v_-i + T``; ``t_i >= t_min``.
+* ``J_eff,i = t_i`` (s): going first (AV Merge / MV Accelerate) means arriving at least ``T`` s
+  before the opponent, ``t_i = min(d_-i / v_-i - T, d_i / v_i)``; yielding, at least ``T`` s
+  after it, ``t_i = max(d_-i / v_-i + T, d_i / v_i)``; ``t_i >= t_min``. (DESIGN.md writes
+  ``t_i = d_-i / v_-i -+ T``: a vehicle already more than ``T`` ahead would then have to *slow
+  down* to merge, and one already far behind to speed up to yield. The ``min``/``max`` with its
+  own arrival at current speed ``d_i / v_i`` keeps the terms' meaning there and changes nothing
+  when the two arrive within ``T`` of each other, e.g. DESIGN.md's worked example.)
 * ``J_comf,i = a_i^2`` (m^2/s^4), ``a_i = 2 (d_i - v_i t_i) / t_i^2``, the mean acceleration that
   brings vehicle ``i`` to the conflict point at ``t_i``.
 * ``J_safe = |a_i + a_-i|`` with ``omega_s = 1`` in the conflicting cells (Merge, Accelerate) and
@@ -55,10 +60,10 @@ def arrival_times(d_av, v_av, d_mv, v_mv, T: float = SAFE_HEADWAY, t_min: float 
 
     Returns ``t_av[..., (Yield, Merge)]`` and ``t_mv[..., (Yield, Accelerate)]``.
     """
-    base_av = np.asarray(d_mv, dtype=float) / np.maximum(v_mv, V_MIN)
-    base_mv = np.asarray(d_av, dtype=float) / np.maximum(v_av, V_MIN)
-    t_av = np.stack([base_av + T, base_av - T], axis=-1)
-    t_mv = np.stack([base_mv + T, base_mv - T], axis=-1)
+    own_av = np.asarray(d_av, dtype=float) / np.maximum(v_av, V_MIN)
+    own_mv = np.asarray(d_mv, dtype=float) / np.maximum(v_mv, V_MIN)
+    t_av = np.stack([np.maximum(own_mv + T, own_av), np.minimum(own_mv - T, own_av)], axis=-1)
+    t_mv = np.stack([np.maximum(own_av + T, own_mv), np.minimum(own_av - T, own_mv)], axis=-1)
     return np.maximum(t_av, t_min), np.maximum(t_mv, t_min)
 
 

@@ -135,11 +135,11 @@ def _mv_yields(ops, d_av, v_av, d_mv, v_mv, omega):
     of :func:`merge_marl.games.payoff_matrices`, evaluated without building the whole bimatrix.
     Ties go to Accelerate."""
     T, t_min = games.SAFE_HEADWAY, games.T_MIN
-    t_av_merge = ops.maximum(d_mv / v_mv - T, t_min)
+    own_av, own_mv = d_av / v_av, d_mv / v_mv
+    t_av_merge = ops.maximum(ops.minimum(own_mv - T, own_av), t_min)
     a_av_merge = 2.0 * (d_av - v_av * t_av_merge) / (t_av_merge * t_av_merge)
-    base = d_av / v_av
-    t_y = ops.maximum(base + T, t_min)
-    t_a = ops.maximum(base - T, t_min)
+    t_y = ops.maximum(ops.maximum(own_av + T, own_mv), t_min)
+    t_a = ops.maximum(ops.minimum(own_av - T, own_mv), t_min)
     a_y = 2.0 * (d_mv - v_mv * t_y) / (t_y * t_y)
     a_a = 2.0 * (d_mv - v_mv * t_a) / (t_a * t_a)
     cost_yield = omega * t_y + (1 - omega) * (a_y * a_y)

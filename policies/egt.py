@@ -54,12 +54,15 @@ class EGTPolicy:
                    "estimation, priority queue, lane-change MPC")
 
     def __init__(self, omega: float = 0.5, T: float = games.SAFE_HEADWAY, h: float = 1.0,
-                 H: float = 5.0, planner_period: float = 0.2, probe_accel: float = 0.5,
+                 H: float = 5.0, planner_period: float = 0.2, probe_accel: float = 1.0,
+                 omega_probe: float = 0.5, probe_time: float = 2.5,
                  reaction_delay: float = 0.5, v_des: float = 12.0, mpc_horizon: int = 30,
                  accel_band: float = 0.1, confirm: int = 2, tau_yield: float = 1.0) -> None:
         """``omega``: the AV's own style; ``T`` (s): the game's safe headway; ``h``, ``H``,
         ``planner_period`` (s): decision period, conflict horizon, planner period;
-        ``probe_accel`` (m/s^2): the proactive test's minimum acceleration; ``reaction_delay``
+        ``probe_accel`` (m/s^2): the proactive test's minimum acceleration; ``omega_probe``: the
+        style the proactive test discriminates at (the AV presses until an MV of that style
+        would yield); ``probe_time`` (s): longest test per opponent; ``reaction_delay``
         (s): the MV reaction time the estimator assumes; ``v_des`` (m/s): the MPC's reference
         speed; ``mpc_horizon`` (steps); ``accel_band``, ``confirm``: estimator guards;
         ``tau_yield`` (s): time constant of the yield legibility term (see :meth:`_law`)."""
@@ -67,6 +70,8 @@ class EGTPolicy:
                                   ("h", h, 0.0, 30.0), ("H", H, 0.0, 60.0),
                                   ("planner_period", planner_period, 0.0, 10.0),
                                   ("probe_accel", probe_accel, -1e-12, road.A_MAX),
+                                  ("omega_probe", omega_probe, 0.0, 1.0 - 1e-12),
+                                  ("probe_time", probe_time, -1e-12, 60.0),
                                   ("reaction_delay", reaction_delay, -1e-12, 5.0),
                                   ("v_des", v_des, 0.0, 60.0), ("tau_yield", tau_yield, 0.0, 10.0)):
             if not (isinstance(val, int | float) and np.isfinite(val) and lo < val <= hi):
@@ -76,6 +81,7 @@ class EGTPolicy:
         self.decision_steps = max(1, round(h / road.TS))
         self.lag = round(reaction_delay / road.TS) + 1  # the MV's a(t) reacts to obs(t - lag)
         self.probe_accel, self.v_des = float(probe_accel), float(v_des)
+        self.omega_probe, self.probe_steps = float(omega_probe), round(probe_time / road.TS)
         self.tau_yield = float(tau_yield)
         self.mv_model = IDMParams()  # nominal MV model of DESIGN.md section 6 (no style)
         self.mpc_horizon = int(mpc_horizon)
@@ -95,6 +101,8 @@ class EGTPolicy:
         self._past.clear()
         self._step = 0
         self._yield_since: int | None = None
+        self._probe_since: int | None = None
+        self._probing = False
         self._opponent: int | None = None
         self._decision = "merge"
         self._game: dict = {"p_star": None, "q_star": None, "ess": "none"}
@@ -131,7 +139,9 @@ class EGTPolicy:
             opp = self.queue.opponent(o)
         if opp != self._opponent:
             self._yield_since = None
+            self._probe_since = self._step
         self._opponent = opp
+        self._probing = False
         if opp is None:
             self._decision = "merge"
             self._game = {"p_star": None, "q_star": None, "ess": "none"}
@@ -145,15 +155,22 @@ class EGTPolicy:
                                          self.estimator.estimate(opp), self.T)
             p, q, label = games.solve_game(U, V)
         self._game = {"p_star": p, "q_star": q, "ess": label}
+        lo, hi = self.estimator.bounds(opp)
+        if lo < self.omega_probe < hi and self._step - self._probe_since < self.probe_steps:
+            # proactive test: the estimate cannot yet tell on which side of omega_probe the
+            # MV is, so the AV attempts the merge (pressing, see _ramp_control) and watches
+            self._probing = True
+            self._decision, self._yield_since = "merge", None
+            self._game["ess"] = f"{label} (probing)"
+            return
         if p < q:
             self._decision, self._yield_since = "merge", None
             return
+        # Yield: Algorithm 1 moves the AV behind that MV for good, and the next game is with
+        # the next MV (the legible yield behind it is _ramp_control's gap-leader term)
         self._decision = "yield"
-        if self._yield_since is None:
-            self._yield_since = self._step
-        if self._step - self._yield_since >= self.decision_steps:
-            self.queue.yield_to(opp)  # Algorithm 1: the AV moves behind it for good
-            self._yield_since = None
+        self.queue.yield_to(opp)
+        self._yield_since = None
 
     def _update_styles(self, t_now: float) -> None:
         """Algorithm 3 for the MV that was challenged at the state it is reacting to now."""
@@ -240,9 +257,13 @@ class EGTPolicy:
         lead = self._gap_leader(o)
         if self._opponent is not None and self._opponent in o.ids:
             k = int(np.flatnonzero(o.ids == self._opponent)[0])
-            if self._decision == "merge":
+            if self._probing:
+                # the proactive test: press until the threshold reaches the probed style, then
+                # hold the speed while the MV's answer (0.5 s later) comes in
+                u = self.probe_accel if self._pressure_needed(o, k) else 0.0
+            elif self._decision == "merge":
                 u = max(self._law(o, k, -self.T), cruise)
-                if self._undecided(o):
+                if self._pressure_needed(o, k):
                     u = max(u, self.probe_accel)
             else:
                 u = self._law(o, k, self.T)
@@ -258,15 +279,14 @@ class EGTPolicy:
         _, t_mv = arrival_times(o)
         return int(np.flatnonzero(yielded)[np.argmax(t_mv[yielded])])
 
-    def _undecided(self, o: Observed) -> bool:
-        """The opponent's style bounds straddle its current Yield/Accelerate threshold."""
-        if self._opponent is None or self._opponent not in o.ids:
-            return False
-        k = int(np.flatnonzero(o.ids == self._opponent)[0])
+    def _pressure_needed(self, o: Observed, k: int) -> bool:
+        """Merge pressure: raise the MV's current Yield/Accelerate threshold until an MV of
+        style ``min(k_u, omega_probe)`` would yield (the proactive test while probing; keeping
+        a conservative MV's threshold above its upper bound once it is known)."""
         d_av, v_av, d_mv, v_mv = games.game_distances(o.s, o.v, o.mv_s[k], o.mv_v[k])
         thr = float(games.mv_yield_threshold(d_av, v_av, d_mv, v_mv, self.T))
-        lo, hi = self.estimator.bounds(self._opponent)
-        return lo < thr < hi
+        _, hi = self.estimator.bounds(self._opponent)
+        return thr < min(hi, self.omega_probe)
 
     def _neighbours(self, o: Observed) -> tuple[int | None, int | None]:
         """Slots of the nearest MV ahead of and behind the AV by position (None if none)."""
