@@ -5,7 +5,10 @@ One 300-step S1 episode, constant-speed AV, IDM MVs, three ways, interleaved, ``
 * ``bare``: the plain PettingZoo loop (policies act, ``env.step``), no recorder, no metrics;
 * ``recorded``: :func:`merge_marl.run_episode` (the same loop plus the recorder, the decision
   hand-off and timing of the AV's ``act``, then :func:`merge_marl.metrics.compute`);
-* the recorder's and the metrics' own time, measured directly on a recorded episode.
+* ``hooked``: the bare loop plus the two per-step hooks run_episode needs besides recording
+  (timing the AV's ``act``, handing its decision to the env), so ``recorded - hooked`` is the
+  recorder and metrics in place;
+* the recorder's and the metrics' own time, timed alone as blocks.
 
 Times are CPU seconds of this process (``time.process_time``), so other work on the machine
 does not inflate them. "The bare env" is ``reset`` plus the 300 ``env.step`` calls replaying the
@@ -58,6 +61,23 @@ def bare_episode() -> tuple[float, list[dict], int]:
     return CLOCK() - t0, taken, len(taken)
 
 
+def hooked_episode() -> float:
+    """Seconds of the bare loop plus what run_episode must do besides recording: time the AV's
+    ``act`` and hand its ``last_decision`` to the env (for the renderer)."""
+    t0 = CLOCK()
+    env, obs, av, mvs = _setup()
+    clock = time.perf_counter
+    while env.agents:
+        a0 = clock()
+        action = av.act(obs["av_0"])
+        _ = clock() - a0
+        env.set_av_decision(av.last_decision)
+        actions = {a: p.act(obs[a]) for a, p in mvs.items()}
+        actions["av_0"] = action
+        obs, *_ = env.step(actions)
+    return CLOCK() - t0
+
+
 def env_only_episode(taken: list[dict]) -> float:
     """Seconds of the bare env alone: reset, then replay ``taken`` (no policy runs)."""
     t0 = CLOCK()
@@ -104,15 +124,17 @@ def main() -> None:
     args = ap.parse_args()
     for _ in range(3):  # warm up imports, caches and compiled kernels
         _, taken, _ = bare_episode()
-        env_only_episode(taken), recorded_episode(), recorded_episode(True), component_cost()
+        env_only_episode(taken), hooked_episode(), recorded_episode(), recorded_episode(True)
+        component_cost()
     runs: dict[str, list[float]] = {k: [] for k in (
-        "bare_loop_s", "bare_env_step_s", "run_episode_s", "run_episode_by_name_s",
+        "bare_loop_s", "bare_env_step_s", "hooked_loop_s", "run_episode_s", "run_episode_by_name_s",
         "recorder_s", "metrics_s")}
     n = 0
     for _ in range(args.runs):
         b, taken, n = bare_episode()
         runs["bare_loop_s"].append(b)
         runs["bare_env_step_s"].append(env_only_episode(taken))
+        runs["hooked_loop_s"].append(hooked_episode())
         runs["run_episode_s"].append(recorded_episode())
         runs["run_episode_by_name_s"].append(recorded_episode(by_name=True))
         r, m = component_cost()
@@ -120,12 +142,16 @@ def main() -> None:
         runs["metrics_s"].append(m)
     med = {k: statistics.median(v) for k, v in runs.items()}
     overhead = med["run_episode_s"] - med["bare_loop_s"]
+    recording = med["run_episode_s"] - med["hooked_loop_s"]
     direct = med["recorder_s"] + med["metrics_s"]
     out = {
         "scenario": SCENARIO, "steps": n, "runs": args.runs, **med,
         "overhead_s": overhead,
         "overhead_vs_bare_loop": overhead / med["bare_loop_s"],
         "overhead_vs_env_step": overhead / med["bare_env_step_s"],
+        "hooks_s": med["hooked_loop_s"] - med["bare_loop_s"],
+        "recording_in_situ_s": recording,
+        "recording_in_situ_vs_env_step": recording / med["bare_env_step_s"],
         "recorder_plus_metrics_s": direct,
         "recorder_plus_metrics_vs_env_step": direct / med["bare_env_step_s"],
         "name_lookup_s": med["run_episode_by_name_s"] - med["run_episode_s"],
@@ -137,6 +163,9 @@ def main() -> None:
     print(f"  run_episode (recorded + scored)      {ms['run_episode_s']:7.2f} ms  -> adds "
           f"{overhead * 1e3:.2f} ms = {100 * out['overhead_vs_bare_loop']:.1f}% of the bare "
           f"loop, {100 * out['overhead_vs_env_step']:.1f}% of the bare env")
+    print(f"  of which timing the AV + decision hand-off {out['hooks_s'] * 1e3:.2f} ms; recorder + "
+          f"metrics in place {recording * 1e3:.2f} ms = "
+          f"{100 * out['recording_in_situ_vs_env_step']:.1f}% of the bare env")
     print(f"  recorder {ms['recorder_s']:.2f} ms + metrics {ms['metrics_s']:.2f} ms (timed "
           f"alone) = {100 * out['recorder_plus_metrics_vs_env_step']:.1f}% of the bare env")
     print(f"  policies given by registry name instead of class: +{out['name_lookup_s'] * 1e3:.2f}"

@@ -70,8 +70,12 @@ def _json_default(x: Any) -> Any:
 
 
 def step_times(n_rows: int, dt: float = road.TS) -> np.ndarray:
-    """``t = k * dt`` for ``k = 0 .. n_rows-1`` (s), rounded to 1e-12 s so ``t[122] == 12.2``."""
-    return np.round(np.arange(n_rows) * dt, 12)
+    """``t = k * dt`` for ``k = 0 .. n_rows-1`` (s); with ``dt = 1 / m`` (``m`` whole) computed as
+    ``k / m``, which is correctly rounded, so ``t[122] == 12.2`` exactly."""
+    per_second = round(1.0 / dt)
+    if abs(per_second * dt - 1.0) < 1e-12:
+        return np.arange(n_rows) / per_second
+    return np.arange(n_rows) * dt
 
 
 def _new_entry_rows(index: np.ndarray) -> np.ndarray:
@@ -450,11 +454,9 @@ class Recorder:
         }
         crashed = [a for i, a in enumerate(self.agents) if world.crashed[0, i]]
         # decisions and latency belong to the rows acted on: every row but the last
-        index = np.zeros(k, dtype=np.int32)
-        index[:len(self._index)] = self._index
-        ms = np.full(k, np.nan)
-        ms[:len(self._ms)] = self._ms
-        ms *= 1e3
+        pad = k - len(self._index)
+        index = np.array(self._index + [0] * pad, dtype=np.int32)
+        ms = np.array(self._ms + [np.nan] * pad) * 1e3
         return Trajectory(agents=self.agents, t=step_times(k), s=state[:, 0, :n].copy(),
                           v=state[:, 1, :n].copy(), a=state[:, 2, :n].copy(),
                           y=np.array(self._ys), events=events, crashed=crashed,
