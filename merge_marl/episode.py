@@ -71,7 +71,7 @@ def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, see
         av = av_policy(**av_kwargs)
     else:
         if av_kwargs:
-            raise TypeError("av_kwargs only apply when av_policy is a registered name")
+            raise TypeError("av_kwargs only apply when av_policy is a registered name or a class")
         av = make_policy(av_policy)
     new_mv = _mv_factory(mv_policy, mv_kwargs)
 
