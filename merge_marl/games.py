@@ -12,6 +12,13 @@ Accelerate (column 1)}. Payoffs are negated costs ``U = -J_av``, ``V = -J_mv`` w
   down* to merge, and one already far behind to speed up to yield. The ``min``/``max`` with its
   own arrival at current speed ``d_i / v_i`` keeps the terms' meaning there and changes nothing
   when the two arrive within ``T`` of each other, e.g. DESIGN.md's worked example.)
+* The MV's main-lane leader (its projected arrival ``t_lead``, optional) bounds how early the
+  MV can go first: accelerating cannot bring it closer than ``T`` behind its own leader
+  (unless it already is), ``t_acc = max(min(d_av / v_av - T, d_mv / v_mv),
+  min(t_lead + T, d_mv / v_mv))``. Without this the 2x2 reduction makes an MV whose leader is
+  close always "yield" to an AV sitting ``T`` behind that leader, whatever its style, because
+  going ``T`` before the AV would mean catching its own leader: the AV could then never merge
+  behind a platoon of aggressive drivers (the paper's Scenario III).
 * ``J_comf,i = a_i^2`` (m^2/s^4), ``a_i = 2 (d_i - v_i t_i) / t_i^2``, the mean acceleration that
   brings vehicle ``i`` to the conflict point at ``t_i``.
 * ``J_safe = |a_i + a_-i|`` with ``omega_s = 1`` in the conflicting cells (Merge, Accelerate) and
@@ -55,25 +62,33 @@ def mean_acceleration(d, v, t):
     return 2.0 * (d - v * t) / (t * t)
 
 
-def arrival_times(d_av, v_av, d_mv, v_mv, T: float = SAFE_HEADWAY, t_min: float = T_MIN):
+def arrival_times(d_av, v_av, d_mv, v_mv, T: float = SAFE_HEADWAY, t_min: float = T_MIN,
+                  t_lead=-np.inf):
     """Arrival times (s) per strategy.
 
-    Returns ``t_av[..., (Yield, Merge)]`` and ``t_mv[..., (Yield, Accelerate)]``.
+    Returns ``t_av[..., (Yield, Merge)]`` and ``t_mv[..., (Yield, Accelerate)]``. ``t_lead``
+    (s) is the projected arrival of the MV's main-lane leader (``-inf``: none).
     """
     own_av = np.asarray(d_av, dtype=float) / np.maximum(v_av, V_MIN)
     own_mv = np.asarray(d_mv, dtype=float) / np.maximum(v_mv, V_MIN)
-    t_av = np.stack([np.maximum(own_mv + T, own_av), np.minimum(own_mv - T, own_av)], axis=-1)
-    t_mv = np.stack([np.maximum(own_av + T, own_mv), np.minimum(own_av - T, own_mv)], axis=-1)
+    behind_lead = np.asarray(t_lead, dtype=float) + T
+    av_merge = np.minimum(own_mv - T, own_av)
+    av_yield = np.maximum(own_mv + T, own_av)
+    mv_yield = np.maximum(own_av + T, own_mv)
+    mv_accel = np.maximum(np.minimum(own_av - T, own_mv), np.minimum(behind_lead, own_mv))
+    t_av = np.stack([av_yield, av_merge], axis=-1)
+    t_mv = np.stack([mv_yield, mv_accel], axis=-1)
     return np.maximum(t_av, t_min), np.maximum(t_mv, t_min)
 
 
 def payoff_matrices(d_av, v_av, d_mv, v_mv, omega_av, omega_mv,
-                    T: float = SAFE_HEADWAY, t_min: float = T_MIN):
+                    T: float = SAFE_HEADWAY, t_min: float = T_MIN, t_lead=-np.inf):
     """The bimatrix ``(U, V)``, each ``(..., 2, 2)``: rows AV Yield/Merge, columns MV Yield/Acc.
 
-    ``d`` are distances to the conflict point (m), ``v`` speeds (m/s), ``omega`` the styles.
+    ``d`` are distances to the conflict point (m), ``v`` speeds (m/s), ``omega`` the styles,
+    ``t_lead`` (s) the projected arrival of the MV's leader (see :func:`arrival_times`).
     """
-    t_av, t_mv = arrival_times(d_av, v_av, d_mv, v_mv, T, t_min)
+    t_av, t_mv = arrival_times(d_av, v_av, d_mv, v_mv, T, t_min, t_lead)
     a_av = mean_acceleration(np.asarray(d_av, float)[..., None], np.asarray(v_av, float)[..., None],
                              t_av)
     a_mv = mean_acceleration(np.asarray(d_mv, float)[..., None], np.asarray(v_mv, float)[..., None],
@@ -91,23 +106,24 @@ def payoff_matrices(d_av, v_av, d_mv, v_mv, omega_av, omega_mv,
 
 
 def mv_yields_to_merge(d_av, v_av, d_mv, v_mv, omega_mv,
-                       T: float = SAFE_HEADWAY, t_min: float = T_MIN):
+                       T: float = SAFE_HEADWAY, t_min: float = T_MIN, t_lead=-np.inf):
     """The MV's best response to AV Merge: True = Yield (``V[Merge, Yield] > V[Merge, Acc]``).
 
     Does not depend on the AV's style. Ties go to Accelerate (the MV keeps its right of way).
     """
-    _, V = payoff_matrices(d_av, v_av, d_mv, v_mv, 0.5, omega_mv, T, t_min)
+    _, V = payoff_matrices(d_av, v_av, d_mv, v_mv, 0.5, omega_mv, T, t_min, t_lead)
     return V[..., AV_MERGE, MV_YIELD] > V[..., AV_MERGE, MV_ACCELERATE]
 
 
-def mv_yield_threshold(d_av, v_av, d_mv, v_mv, T: float = SAFE_HEADWAY, t_min: float = T_MIN):
+def mv_yield_threshold(d_av, v_av, d_mv, v_mv, T: float = SAFE_HEADWAY, t_min: float = T_MIN,
+                       t_lead=-np.inf):
     """The ``omega`` below which the MV's best response to AV Merge is Yield (closed form).
 
     ``V[M, Y] - V[M, A]`` is affine in ``omega``: ``c0 + c1 * omega``; the threshold is
     ``-c0 / c1`` (NaN when ``c1 == 0``).
     """
-    _, V0 = payoff_matrices(d_av, v_av, d_mv, v_mv, 0.5, 0.0, T, t_min)
-    _, V1 = payoff_matrices(d_av, v_av, d_mv, v_mv, 0.5, 1.0, T, t_min)
+    _, V0 = payoff_matrices(d_av, v_av, d_mv, v_mv, 0.5, 0.0, T, t_min, t_lead)
+    _, V1 = payoff_matrices(d_av, v_av, d_mv, v_mv, 0.5, 1.0, T, t_min, t_lead)
     c0 = V0[..., AV_MERGE, MV_YIELD] - V0[..., AV_MERGE, MV_ACCELERATE]
     c1 = (V1[..., AV_MERGE, MV_YIELD] - V1[..., AV_MERGE, MV_ACCELERATE]) - c0
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -274,7 +290,7 @@ def _corner_payoff(U: np.ndarray, corner: tuple[int, int]) -> float:
 
 def ess_interval(d_av: float, v_av: float, d_mv: float, v_mv: float, omega_av: float,
                  corner: tuple[int, int], T: float = SAFE_HEADWAY,
-                 t_min: float = T_MIN) -> tuple[float, float]:
+                 t_min: float = T_MIN, t_lead: float = -np.inf) -> tuple[float, float]:
     """The open interval ``(lb, ub)`` of the MV's ``omega`` on which ``corner`` is an ESS.
 
     ``lambda_1`` (the AV's eigenvalue) does not depend on the MV's style; ``lambda_2`` is affine
@@ -286,7 +302,8 @@ def ess_interval(d_av: float, v_av: float, d_mv: float, v_mv: float, omega_av: f
     """
     if tuple(corner) not in CORNERS:
         raise ValueError(f"corner must be one of {list(CORNERS)}, got {corner!r}")
-    U, V = payoff_matrices(d_av, v_av, d_mv, v_mv, omega_av, np.array([0.0, 1.0]), T, t_min)
+    U, V = payoff_matrices(d_av, v_av, d_mv, v_mv, omega_av, np.array([0.0, 1.0]), T, t_min,
+                           t_lead)
     k = CORNERS.index(tuple(corner))
     lam = corner_eigenvalues(U, V)[:, k, :]  # rows: omega = 0, omega = 1
     empty = (float("nan"), float("nan"))

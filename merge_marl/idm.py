@@ -129,17 +129,19 @@ def idm_acceleration(v, gap, dv, T, p: IDMParams = IDMParams(), v0: float | None
                 np.where(has_leader, dv, 0.0), has_leader, T, p, p.v0 if v0 is None else v0)
 
 
-def _mv_yields(ops, d_av, v_av, d_mv, v_mv, omega):
+def _mv_yields(ops, d_av, v_av, d_mv, v_mv, omega, t_lead):
     """The MV's best response to AV Merge in the 2x2 game (True = Yield), from the cells
     ``V[Merge, Yield] = -J_mv(Yield)`` and ``V[Merge, Accelerate] = -J_mv(Accelerate) - J_safe``
-    of :func:`merge_marl.games.payoff_matrices`, evaluated without building the whole bimatrix.
+    of :func:`merge_marl.games.payoff_matrices` (with the MV's leader arrival ``t_lead``),
+    evaluated without building the whole bimatrix.
     Ties go to Accelerate."""
     T, t_min = games.SAFE_HEADWAY, games.T_MIN
     own_av, own_mv = d_av / v_av, d_mv / v_mv
     t_av_merge = ops.maximum(ops.minimum(own_mv - T, own_av), t_min)
     a_av_merge = 2.0 * (d_av - v_av * t_av_merge) / (t_av_merge * t_av_merge)
     t_y = ops.maximum(ops.maximum(own_av + T, own_mv), t_min)
-    t_a = ops.maximum(ops.minimum(own_av - T, own_mv), t_min)
+    t_a = ops.maximum(ops.maximum(ops.minimum(own_av - T, own_mv),
+                                  ops.minimum(t_lead + T, own_mv)), t_min)
     a_y = 2.0 * (d_mv - v_mv * t_y) / (t_y * t_y)
     a_a = 2.0 * (d_mv - v_mv * t_a) / (t_a * t_a)
     cost_yield = omega * t_y + (1 - omega) * (a_y * a_y)
@@ -169,7 +171,7 @@ def _mv_step(ops, o, headway, omega, p: IDMParams, rule: str):
 
     av_gap = av_s - s - road.VEHICLE_LENGTH
     if rule == "game":
-        yielding = _mv_yields(ops, d_av, va, d_mv, vm, omega)
+        yielding = _mv_yields(ops, d_av, va, d_mv, vm, omega, t_lead)
     else:
         yielding = av_gap >= p.s0 + v * headway
     a_virtual = _idm(ops, v, av_gap, v - av_v, True, headway, p, p.v0)

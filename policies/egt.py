@@ -46,6 +46,20 @@ from merge_marl.priority import Observed, PriorityQueue, arrival_times, unpack_a
 HEADWAY_RANGE = (0.5, 3.0)
 
 
+def _game_state(o: Observed, k: int) -> tuple[float, float, float, float, float]:
+    """The 2x2 game's inputs against observed MV slot ``k``: ``(d_av, v_av, d_mv, v_mv)`` to
+    the conflict point and ``t_lead``, the projected arrival (s) of that MV's main-lane leader
+    (the nearest observed MV ahead of it; ``-inf`` if none), as the MV itself sees it."""
+    d_av, v_av, d_mv, v_mv = games.game_distances(o.s, o.v, o.mv_s[k], o.mv_v[k])
+    ahead = o.mv_s > o.mv_s[k]
+    t_lead = -np.inf
+    if ahead.any():
+        j = int(np.flatnonzero(ahead)[np.argmin(o.mv_s[ahead])])
+        _, _, d_l, v_l = games.game_distances(o.s, o.v, o.mv_s[j], o.mv_v[j])
+        t_lead = float(d_l / v_l)
+    return float(d_av), float(v_av), float(d_mv), float(v_mv), t_lead
+
+
 class EGTPolicy:
     """The paper's EGT merging planner with online style estimation (Algorithms 1 and 3)."""
 
@@ -55,7 +69,7 @@ class EGTPolicy:
 
     def __init__(self, omega: float = 0.5, T: float = games.SAFE_HEADWAY, h: float = 1.0,
                  H: float = 5.0, planner_period: float = 0.2, probe_accel: float = 1.0,
-                 omega_probe: float = 0.5, probe_time: float = 2.5,
+                 omega_probe: float = 0.4, probe_time: float = 3.0,
                  reaction_delay: float = 0.5, v_des: float = 12.0, mpc_horizon: int = 30,
                  accel_band: float = 0.1, confirm: int = 2, tau_yield: float = 1.0) -> None:
         """``omega``: the AV's own style; ``T`` (s): the game's safe headway; ``h``, ``H``,
@@ -82,6 +96,8 @@ class EGTPolicy:
         self.lag = round(reaction_delay / road.TS) + 1  # the MV's a(t) reacts to obs(t - lag)
         self.probe_accel, self.v_des = float(probe_accel), float(v_des)
         self.omega_probe, self.probe_steps = float(omega_probe), round(probe_time / road.TS)
+        # the MV's answer needs its reaction delay plus the estimator's confirmations
+        self.min_probe_steps = self.lag + confirm * self.period_steps
         self.tau_yield = float(tau_yield)
         self.mv_model = IDMParams()  # nominal MV model of DESIGN.md section 6 (no style)
         self.mpc_horizon = int(mpc_horizon)
@@ -147,16 +163,24 @@ class EGTPolicy:
             self._game = {"p_star": None, "q_star": None, "ess": "none"}
             return
         k = int(np.flatnonzero(o.ids == opp)[0])
-        d_av, v_av, d_mv, v_mv = games.game_distances(o.s, o.v, o.mv_s[k], o.mv_v[k])
+        d_av, v_av, d_mv, v_mv, t_lead = _game_state(o, k)
         if d_mv / v_mv - d_av / v_av > self.H:  # too far behind to conflict within H
             p, q, label = 0.0, 1.0, "no conflict"
         else:
             U, V = games.payoff_matrices(d_av, v_av, d_mv, v_mv, self.omega,
-                                         self.estimator.estimate(opp), self.T)
+                                         self.estimator.estimate(opp), self.T, t_lead=t_lead)
             p, q, label = games.solve_game(U, V)
         self._game = {"p_star": p, "q_star": q, "ess": label}
         lo, hi = self.estimator.bounds(opp)
-        if lo < self.omega_probe < hi and self._step - self._probe_since < self.probe_steps:
+        if self._challenged(o) != opp:
+            self._probe_since = self._step  # the test runs only while the MV is challenged
+        elapsed = self._step - self._probe_since
+        d_av, v_av, d_mv, v_mv, t_lead = _game_state(o, k)
+        thr_now = float(games.mv_yield_threshold(d_av, v_av, d_mv, v_mv, self.T, t_lead=t_lead))
+        # the test goes on while the AV applies more pressure than the MV has already resisted
+        # (the threshold now is above the lower bound its accelerating set), at least for
+        # one reaction window, at most probe_time
+        if lo < self.omega_probe < hi and elapsed < self.probe_steps:
             # proactive test: the estimate cannot yet tell on which side of omega_probe the
             # MV is, so the AV attempts the merge (pressing, see _ramp_control) and watches
             self._probing = True
@@ -184,9 +208,8 @@ class EGTPolicy:
             return
         k_then = int(np.flatnonzero(then.ids == mv)[0])
         k_now = int(np.flatnonzero(now.ids == mv)[0])
-        d_av, v_av, d_mv, v_mv = games.game_distances(then.s, then.v, then.mv_s[k_then],
-                                                      then.mv_v[k_then])
-        thr = float(games.mv_yield_threshold(d_av, v_av, d_mv, v_mv, self.T))
+        d_av, v_av, d_mv, v_mv, t_lead = _game_state(then, k_then)
+        thr = float(games.mv_yield_threshold(d_av, v_av, d_mv, v_mv, self.T, t_lead=t_lead))
         a_obs = float(now.mv_a[k_now])
         band = self.estimator.accel_band
         # what a yielding MV could do at most (AV as its leader, shortest headway) and an
@@ -200,8 +223,7 @@ class EGTPolicy:
             gap, dv = then.mv_s[j] - s - road.VEHICLE_LENGTH, v - then.mv_v[j]
         else:
             gap, dv = np.inf, 0.0
-        a_acc_min = min(float(idm_acceleration(v, gap, dv, HEADWAY_RANGE[1], self.mv_model,
-                                               v0=self.mv_model.v0 + self.mv_model.boost_speed)),
+        a_acc_min = min(float(idm_acceleration(v, gap, dv, self.T, self.mv_model)),
                         self.mv_model.a_max)
         if a_obs >= band and a_obs > a_yield_max + band:
             response = "accelerate"
@@ -257,13 +279,21 @@ class EGTPolicy:
         lead = self._gap_leader(o)
         if self._opponent is not None and self._opponent in o.ids:
             k = int(np.flatnonzero(o.ids == self._opponent)[0])
+            d_av, v_av, d_mv, v_mv, t_lead = _game_state(o, k)
+            t_av, _ = games.arrival_times(d_av, v_av, d_mv, v_mv, self.T, t_lead=t_lead)
+            t_merge = float(t_av[games.AV_MERGE])
+            u_merge = float(games.mean_acceleration(d_av, v_av, t_merge))
+            early = d_av / v_av < t_lead + self.T  # ahead of the gap: pressing cannot help
+            press = self._pressure_needed(o, k) and not early
             if self._probing:
                 # the proactive test: press until the threshold reaches the probed style, then
-                # hold the speed while the MV's answer (0.5 s later) comes in
-                u = self.probe_accel if self._pressure_needed(o, k) else 0.0
+                # hold (or ease toward the gap) while the MV's answer, 0.5 s later, comes in
+                u = self.probe_accel if press else min(0.0, u_merge)
             elif self._decision == "merge":
-                u = max(self._law(o, k, -self.T), cruise)
-                if self._pressure_needed(o, k):
+                # the paper's law toward arriving T before the MV (and T after its leader);
+                # cruising is allowed when no gap leader holds the AV back
+                u = u_merge if early else max(u_merge, cruise)
+                if press:
                     u = max(u, self.probe_accel)
             else:
                 u = self._law(o, k, self.T)
@@ -283,8 +313,8 @@ class EGTPolicy:
         """Merge pressure: raise the MV's current Yield/Accelerate threshold until an MV of
         style ``min(k_u, omega_probe)`` would yield (the proactive test while probing; keeping
         a conservative MV's threshold above its upper bound once it is known)."""
-        d_av, v_av, d_mv, v_mv = games.game_distances(o.s, o.v, o.mv_s[k], o.mv_v[k])
-        thr = float(games.mv_yield_threshold(d_av, v_av, d_mv, v_mv, self.T))
+        d_av, v_av, d_mv, v_mv, t_lead = _game_state(o, k)
+        thr = float(games.mv_yield_threshold(d_av, v_av, d_mv, v_mv, self.T, t_lead=t_lead))
         _, hi = self.estimator.bounds(self._opponent)
         return thr < min(hi, self.omega_probe)
 
