@@ -96,8 +96,6 @@ class EGTPolicy:
         self.lag = round(reaction_delay / road.TS) + 1  # the MV's a(t) reacts to obs(t - lag)
         self.probe_accel, self.v_des = float(probe_accel), float(v_des)
         self.omega_probe, self.probe_steps = float(omega_probe), round(probe_time / road.TS)
-        # the MV's answer needs its reaction delay plus the estimator's confirmations
-        self.min_probe_steps = self.lag + confirm * self.period_steps
         self.tau_yield = float(tau_yield)
         self.mv_model = IDMParams()  # nominal MV model of DESIGN.md section 6 (no style)
         self.mpc_horizon = int(mpc_horizon)
@@ -174,13 +172,7 @@ class EGTPolicy:
         lo, hi = self.estimator.bounds(opp)
         if self._challenged(o) != opp:
             self._probe_since = self._step  # the test runs only while the MV is challenged
-        elapsed = self._step - self._probe_since
-        d_av, v_av, d_mv, v_mv, t_lead = _game_state(o, k)
-        thr_now = float(games.mv_yield_threshold(d_av, v_av, d_mv, v_mv, self.T, t_lead=t_lead))
-        # the test goes on while the AV applies more pressure than the MV has already resisted
-        # (the threshold now is above the lower bound its accelerating set), at least for
-        # one reaction window, at most probe_time
-        if lo < self.omega_probe < hi and elapsed < self.probe_steps:
+        if lo < self.omega_probe < hi and self._step - self._probe_since < self.probe_steps:
             # proactive test: the estimate cannot yet tell on which side of omega_probe the
             # MV is, so the AV attempts the merge (pressing, see _ramp_control) and watches
             self._probing = True
