@@ -26,24 +26,15 @@ class UsageError(ValueError):
 def policy_table(role: str | None = None) -> list[dict[str, str]]:
     """Every registered policy as ``{name, role, description, source}``; a policy whose module
     fails to import is listed with role ``"?"`` and the error as its description."""
-    from merge_marl.policy import _entry_points, list_policies
-    from merge_marl.runner import load_factory
+    from merge_marl.policy import list_policies, policy_info, policy_source
 
-    eps = _entry_points()
     out = []
     for name in list_policies():
-        ep = eps.get(name)
-        dist = getattr(getattr(ep, "dist", None), "name", None) if ep is not None else None
-        source = "runtime" if ep is None else (dist or "entry point")
         try:
-            factory = load_factory(name)  # not policy_info: see runner._policy_arg
-            doc = (getattr(factory, "description", None)
-                   or (factory.__doc__ or "").strip().split("\n")[0])
-            info = {"name": name, "role": getattr(factory, "role", "av"), "description": doc}
+            info = policy_info(name)
         except Exception as exc:  # listed, not hidden
-            info = {"name": name, "role": "?",
+            info = {"name": name, "role": "?", "source": policy_source(name),
                     "description": f"FAILED TO LOAD: {type(exc).__name__}: {exc}"}
-        info["source"] = source
         if role is None or info["role"] in (role, "?"):
             out.append(info)
     return out
@@ -236,12 +227,12 @@ def render_episode(scenario: str, policy: str, seed: int, out: Path, every: int 
     from PIL import Image
 
     from merge_marl.merge_env import parallel_env
-    from merge_marl.runner import load_factory
+    from merge_marl.policy import get_factory
 
     env = parallel_env(scenario, render_mode="rgb_array", **overrides)
     obs, _ = env.reset(seed=seed)
     agents = list(env.agents)
-    av_factory, mv_factory = load_factory(policy), load_factory(mv_policy)
+    av_factory, mv_factory = get_factory(policy), get_factory(mv_policy)
     av = av_factory()
     mvs = {a: mv_factory(headway=float(h))
            for a, h in zip(agents[1:], env.instance.headway, strict=True)}

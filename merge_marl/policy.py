@@ -70,12 +70,21 @@ class _EntryPoint:
                                   f"load: {type(exc).__name__}: {exc}") from exc
 
 
-def _entry_points() -> dict[str, _EntryPoint]:
-    return {ep.name: _EntryPoint(ep) for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
+_scanned: dict[str, _EntryPoint] | None = None
 
 
-def _registry() -> dict[str, Callable[..., Policy] | _EntryPoint]:
-    reg: dict[str, Any] = dict(_entry_points())
+def _entry_points(rescan: bool = False) -> dict[str, _EntryPoint]:
+    """The entry points of the group, scanned once per process (a scan reads every installed
+    distribution's metadata, ~1 ms) and again on ``rescan``."""
+    global _scanned
+    if _scanned is None or rescan:
+        _scanned = {ep.name: _EntryPoint(ep)
+                    for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
+    return _scanned
+
+
+def _registry(rescan: bool = False) -> dict[str, Callable[..., Policy] | _EntryPoint]:
+    reg: dict[str, Any] = dict(_entry_points(rescan))
     reg.update(_runtime)
     return reg
 
@@ -83,7 +92,7 @@ def _registry() -> dict[str, Callable[..., Policy] | _EntryPoint]:
 def list_policies(role: str | None = None) -> list[str]:
     """Sorted names of the registered policies; ``role="av"``/``"mv"`` filters by role
     (which loads the policies' modules)."""
-    names = sorted(_registry())
+    names = sorted(_registry(rescan=True))  # a package installed since the last scan shows up
     if role is None:
         return names
     return [n for n in names if policy_info(n)["role"] == role]
@@ -93,17 +102,33 @@ def get_factory(name: str) -> Callable[..., Policy]:
     """The factory registered under ``name``; :class:`UnknownPolicyError` lists valid names."""
     reg = _registry()
     if name not in reg:
+        reg = _registry(rescan=True)
+    if name not in reg:
         raise UnknownPolicyError(f"unknown policy {name!r}; registered policies: {sorted(reg)}")
     target = reg[name]
     return target.load(name) if isinstance(target, _EntryPoint) else target
 
 
+def policy_source(name: str) -> str:
+    """Where ``name`` is registered: the distribution providing its entry point, or
+    ``"runtime"`` for :func:`register_policy`."""
+    if name in _runtime:
+        return "runtime"
+    ep = _entry_points().get(name) or _entry_points(rescan=True).get(name)
+    if ep is None:
+        raise UnknownPolicyError(f"unknown policy {name!r}; registered policies: "
+                                 f"{sorted(_registry())}")
+    dist = getattr(ep.ep, "dist", None)
+    return getattr(dist, "name", None) or "entry point"
+
+
 def policy_info(name: str) -> dict[str, str]:
-    """``{"name", "role", "description"}`` of a registered policy."""
+    """``{"name", "role", "description", "source"}`` of a registered policy."""
     factory = get_factory(name)
     doc = (getattr(factory, "description", None) or (factory.__doc__ or "").strip()
            .split("\n")[0])
-    return {"name": name, "role": getattr(factory, "role", "av"), "description": doc}
+    return {"name": name, "role": getattr(factory, "role", "av"), "description": doc,
+            "source": policy_source(name)}
 
 
 def make_policy(name: str | Policy, **kwargs: Any) -> Policy:

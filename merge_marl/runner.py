@@ -117,47 +117,12 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def load_factory(name: str) -> Any:
-    """The loaded factory registered under ``name`` (see :func:`_policy_arg` for why this does
-    not rely on :func:`merge_marl.policy.get_factory` alone)."""
-    target = _policy_arg(name)
-    if isinstance(target, str):
-        from merge_marl.policy import get_factory
-
-        return get_factory(name)
-    return target
-
-
-def _policy_arg(name: str) -> Any:
-    """``name`` itself when :func:`merge_marl.policy.make_policy` can build it, else the loaded
-    factory. Once the ``importlib_metadata`` backport is imported (Dask does),
-    ``importlib.metadata.entry_points()`` returns the backport's EntryPoint class, which
-    ``merge_marl.policy.get_factory``'s isinstance check does not recognise (it returns the
-    entry point unloaded); loading it here keeps Dask workers working."""
-    from merge_marl.policy import get_factory
-
-    target = get_factory(name)
-    if isinstance(target, type) or not (hasattr(target, "load") and hasattr(target, "group")):
-        return name
-    try:
-        return target.load()
-    except Exception as exc:  # the same message as merge_marl.policy's own loader
-        from merge_marl.policy import PolicyLoadError
-
-        raise PolicyLoadError(f"policy {name!r} (entry point {target.value!r}) failed to "
-                              f"load: {type(exc).__name__}: {exc}") from exc
-
-
 def episode_for(policy: str, scenario: str, seed: int, mv_policy: str = "idm",
                 overrides: Mapping[str, Any] | None = None) -> Any:
-    """:func:`merge_marl.run_episode` of registered names (see :func:`_policy_arg`)."""
+    """:func:`merge_marl.run_episode` of registered names."""
     from merge_marl.episode import run_episode
 
-    av = _policy_arg(policy)
-    if not isinstance(av, str | type):
-        av = av()  # a factory function: run_episode takes names, classes or instances
-    return run_episode(scenario, av, seed, mv_policy=_policy_arg(mv_policy),
-                       **dict(overrides or {}))
+    return run_episode(scenario, policy, seed, mv_policy=mv_policy, **dict(overrides or {}))
 
 
 def run_task(task: Task) -> dict[str, Any]:

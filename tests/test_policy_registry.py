@@ -59,7 +59,7 @@ def test_runtime_registration():
 
 def test_core_import_is_light():
     code = ("import sys, merge_marl; e = merge_marl.parallel_env(); e.reset(seed=0); "
-            "print(sorted(m for m in ('matplotlib', 'cvxpy', 'pandas', 'dask', 'scipy') "
+            "print(sorted(m for m in ('matplotlib', 'cvxpy', 'pandas', 'dask', 'distributed') "
             "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
