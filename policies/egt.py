@@ -11,16 +11,21 @@ Every ``planner_period`` (0.2 s, the paper's 5 Hz behaviour planner) the AV
    (:func:`merge_marl.games.solve_game`: the ESS, or the time-averaged orbit when there is
    none) and decides **Merge iff p* < q***.
 
-A Yield decision held for the decision period ``h`` (1 s) is committed: the AV moves behind the
-opponent in the queue for good and the next game is with the next MV. An opponent that would
-reach the conflict point more than ``H`` (5 s) after the AV is no conflict: the AV merges.
+**Proactive test.** While the opponent's bounds still straddle ``omega_probe`` (0.4) and the MV
+is the one the AV challenges, for at most ``probe_time`` (3 s), the AV attempts the merge: it
+accelerates at ``probe_accel`` until the MV's Yield/Accelerate threshold reaches
+``min(k_u, omega_probe)`` (an MV of that style would now yield), then holds its speed while the
+answer comes in 0.5 s later. The MV's response moves its bounds; after the test the ESS decides.
+
+A Yield decision commits at once (Algorithm 1): the AV moves behind the opponent in the queue for
+good and the next game is with the next MV. An opponent that would reach the conflict point more
+than ``H`` (5 s) after the AV is no conflict: the AV merges.
 
 Control, on the ramp: the paper's law ``u = 2 (d - v t) / t^2`` with the ``t`` of the decision
-(Merge: arrive ``T`` before the opponent, ``t = d_mv / v_mv - T``; Yield: ``T`` after it),
-clipped to ``[A_MIN, A_MAX]``. While the opponent's style is still undecided (its bounds
-straddle the current threshold), the Merge law is raised to at least ``probe_accel``: the
-*proactive test* that makes the MV reveal itself (DESIGN.md leaves the proactive acceleration
-open; see docs/egt.md).
+(Merge: arrive at least ``T`` before the opponent; Yield: at least ``T`` after it; see
+:func:`merge_marl.games.arrival_times`), clipped to ``[A_MIN, A_MAX]``, plus the pressure above
+while the MV's threshold is below its upper bound, and always at least ``T`` behind the MV it
+last yielded to (with a legible speed reduction, see :meth:`EGTPolicy._law`).
 
 After the merge point (convergence area): the lane-change MPC
 (:class:`merge_marl.mpc.LongitudinalMPC`, one CVXPY/Clarabel QP built once) keeps the chosen gap:
@@ -67,13 +72,13 @@ class EGTPolicy:
     description = ("paper's evolutionary-game planner: replicator-dynamics ESS, online MV style "
                    "estimation, priority queue, lane-change MPC")
 
-    def __init__(self, omega: float = 0.5, T: float = games.SAFE_HEADWAY, h: float = 1.0,
+    def __init__(self, omega: float = 0.5, T: float = games.SAFE_HEADWAY,
                  H: float = 5.0, planner_period: float = 0.2, probe_accel: float = 1.0,
                  omega_probe: float = 0.4, probe_time: float = 3.0,
                  reaction_delay: float = 0.5, v_des: float = 12.0, mpc_horizon: int = 30,
                  accel_band: float = 0.1, confirm: int = 2, tau_yield: float = 1.0) -> None:
-        """``omega``: the AV's own style; ``T`` (s): the game's safe headway; ``h``, ``H``,
-        ``planner_period`` (s): decision period, conflict horizon, planner period;
+        """``omega``: the AV's own style; ``T`` (s): the game's safe headway; ``H``,
+        ``planner_period`` (s): conflict horizon, planner period;
         ``probe_accel`` (m/s^2): the proactive test's minimum acceleration; ``omega_probe``: the
         style the proactive test discriminates at (the AV presses until an MV of that style
         would yield); ``probe_time`` (s): longest test per opponent; ``reaction_delay``
@@ -81,7 +86,7 @@ class EGTPolicy:
         speed; ``mpc_horizon`` (steps); ``accel_band``, ``confirm``: estimator guards;
         ``tau_yield`` (s): time constant of the yield legibility term (see :meth:`_law`)."""
         for name, val, lo, hi in (("omega", omega, 0.0, 1.0), ("T", T, 0.0, 10.0),
-                                  ("h", h, 0.0, 30.0), ("H", H, 0.0, 60.0),
+                                  ("H", H, 0.0, 60.0),
                                   ("planner_period", planner_period, 0.0, 10.0),
                                   ("probe_accel", probe_accel, -1e-12, road.A_MAX),
                                   ("omega_probe", omega_probe, 0.0, 1.0 - 1e-12),
@@ -90,9 +95,8 @@ class EGTPolicy:
                                   ("v_des", v_des, 0.0, 60.0), ("tau_yield", tau_yield, 0.0, 10.0)):
             if not (isinstance(val, int | float) and np.isfinite(val) and lo < val <= hi):
                 raise ValueError(f"{name} must be a number in ({lo:g}, {hi:g}], got {val!r}")
-        self.omega, self.T, self.h, self.H = float(omega), float(T), float(h), float(H)
+        self.omega, self.T, self.H = float(omega), float(T), float(H)
         self.period_steps = max(1, round(planner_period / road.TS))
-        self.decision_steps = max(1, round(h / road.TS))
         self.lag = round(reaction_delay / road.TS) + 1  # the MV's a(t) reacts to obs(t - lag)
         self.probe_accel, self.v_des = float(probe_accel), float(v_des)
         self.omega_probe, self.probe_steps = float(omega_probe), round(probe_time / road.TS)
@@ -114,7 +118,6 @@ class EGTPolicy:
         self.queue.reset()
         self._past.clear()
         self._step = 0
-        self._yield_since: int | None = None
         self._probe_since: int | None = None
         self._probing = False
         self._opponent: int | None = None
@@ -146,13 +149,7 @@ class EGTPolicy:
         t_now = self._step * road.TS
         self._update_styles(t_now)
         opp = self.queue.opponent(o)
-        if opp != self._opponent and self._decision == "yield" and self._opponent is not None:
-            # the yield took effect (the MV is now ahead in arrival order): commit it, so a
-            # later change of the projected order cannot re-open the game with that MV
-            self.queue.yield_to(self._opponent)
-            opp = self.queue.opponent(o)
         if opp != self._opponent:
-            self._yield_since = None
             self._probe_since = self._step
         self._opponent = opp
         self._probing = False
@@ -176,17 +173,16 @@ class EGTPolicy:
             # proactive test: the estimate cannot yet tell on which side of omega_probe the
             # MV is, so the AV attempts the merge (pressing, see _ramp_control) and watches
             self._probing = True
-            self._decision, self._yield_since = "merge", None
+            self._decision = "merge"
             self._game["ess"] = f"{label} (probing)"
             return
         if p < q:
-            self._decision, self._yield_since = "merge", None
+            self._decision = "merge"
             return
         # Yield: Algorithm 1 moves the AV behind that MV for good, and the next game is with
         # the next MV (the legible yield behind it is _ramp_control's gap-leader term)
         self._decision = "yield"
         self.queue.yield_to(opp)
-        self._yield_since = None
 
     def _update_styles(self, t_now: float) -> None:
         """Algorithm 3 for the MV that was challenged at the state it is reacting to now."""

@@ -44,21 +44,29 @@ def test_guards_dead_band_confirmation_crossing_and_unexplainable():
 
 
 def _final_bounds(omega: float, seed: int):
+    """Final bounds per MV and the AV's first opponent (the MV its proactive test probed)."""
     ep = merge_marl.run_episode("S1", EGTPolicy(), seed, mv_kwargs={"omega": omega})
     recs = [r for r in ep.trajectory.decision_records() if r]  # the terminal row is empty
-    return recs[-1].get("omega_bounds", {})
+    return recs[-1].get("omega_bounds", {}), recs[0]["opponent"]
 
 
 @pytest.fixture(scope="module")
 def accuracy():
-    """Per true omega: list over seeds of (truth inside all final bounds, sides all right)."""
+    """Per true omega, over seeds: (truth inside every informative final bound, the first
+    opponent's final estimate on the right side of 0.5, number of MVs with informative bounds).
+
+    The side is judged on the proactive test's MV: later opponents may only have one-sided
+    evidence (an MV that gave way under a committed merge says ``omega < threshold``, which
+    bounds the style without telling its side; the truth-inside check covers them)."""
     out = {}
     for omega in (0.15, 0.35, 0.65, 0.85):
         rows = []
         for seed in range(10):
-            bounds = {a: b for a, b in _final_bounds(omega, seed).items() if b != [0.0, 1.0]}
+            final, first = _final_bounds(omega, seed)
+            bounds = {a: b for a, b in final.items() if b != [0.0, 1.0]}
             inside = all(lo <= omega <= hi for lo, hi in bounds.values())
-            side = all(((lo + hi) / 2 > 0.5) == (omega > 0.5) for lo, hi in bounds.values())
+            lo, hi = final.get(first, (0.0, 1.0))
+            side = ((lo + hi) / 2 > 0.5) == (omega > 0.5)
             rows.append((inside, side, len(bounds)))
         out[omega] = rows
     return out
