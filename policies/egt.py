@@ -126,6 +126,8 @@ class EGTPolicy:
         self._last_accel = 0.0
         self._solver_failures = 0
         self._lateral = 0.0
+        self._plan_u: np.ndarray | None = None
+        self._plan_step, self._plan_lateral = 0, 0.0
         self.last_decision = {}
         if self._mpc is not None:
             self._mpc.solver_failures = 0
@@ -331,12 +333,27 @@ class EGTPolicy:
         return True
 
     def _lane_change(self, o: Observed) -> tuple[float, float]:
-        """Convergence area / main lane: the MPC keeps the gap, lateral move when safe."""
+        """Convergence area: the MPC keeps the gap, lateral move when safe. The QP is solved at
+        the planner rate (5 Hz) and its planned accelerations applied in between; once the
+        lane change is complete the AV follows its main-lane leader with IDM (as the
+        baselines do), so no QP runs in plain car-following."""
         from merge_marl.mpc import LongitudinalMPC, constant_acceleration_prediction
 
+        lead, foll = self._neighbours(o)
+        if o.merged and o.y >= road.LANE_WIDTH:
+            self._plan_u = None
+            if lead is None:
+                gap, dv = np.inf, 0.0
+            else:
+                gap, dv = o.mv_s[lead] - o.s - road.VEHICLE_LENGTH, o.v - o.mv_v[lead]
+            accel = float(idm_acceleration(o.v, gap, dv, self.T, self.mv_model, v0=self.v_des))
+            return float(np.clip(accel, road.A_MIN, road.A_MAX)), 0.0
+        if self._plan_u is not None and self._step % self.period_steps != 0:
+            k = self._step - self._plan_step  # between replans: apply the planned control
+            if k < len(self._plan_u):
+                return float(self._plan_u[k]), self._plan_lateral
         if self._mpc is None:
             self._mpc = LongitudinalMPC(horizon=self.mpc_horizon)
-        lead, foll = self._neighbours(o)
         n = self._mpc.horizon
         yielding_to = None
         if not o.merged and self._decision == "yield" and self._opponent in o.ids:
@@ -365,6 +382,8 @@ class EGTPolicy:
         else:
             lateral = -road.VY_MAX if o.y > 0 else 0.0
         self._mpc_status = res.status
+        self._plan_u = np.clip(res.u, road.A_MIN, road.A_MAX) if res.ok else None
+        self._plan_step, self._plan_lateral = self._step, lateral
         return accel, lateral
 
     # ------------------------------------------------------------------ record
