@@ -51,15 +51,11 @@ from merge_marl.merge_env import (
     AV_ACTION_HIGH,
     AV_ACTION_LOW,
     OBS_BOUND,
-    R_COLLISION,
-    R_MERGE_FAILED,
-    R_MERGED,
-    W_JERK,
-    W_PROGRESS,
     MergeParallelEnv,
 )
 from merge_marl.observation import AV_OBS_DIM, MV_INDEX, MV_OBS_DIM, av_observations
 from merge_marl.policy import Policy, get_factory
+from merge_marl.rewards import vehicle_reward
 from merge_marl.scenario import AnyScenario, ScenarioInstance, get_scenario
 from merge_marl.world import World
 
@@ -217,34 +213,27 @@ def _clip_kernel(act, low, high, out, clipped):  # pragma: no cover - compiled
     return -1
 
 
-@njit(cache=True)
-def _outcome_kernel(consts, v, a, a_before, merged_before, merged, crashed, collided,
+# not cached on disk: it inlines merge_marl.rewards.vehicle_reward, and Numba's cache does not
+# notice a change in a function from another module
+@njit(cache=False)
+def _outcome_kernel(v, a, a_before, merged_before, merged, crashed, collided,
                     merge_failed, step_count, horizon, resetting, reward, terminated,
                     truncated):  # pragma: no cover - compiled
     """The PettingZoo env's AV reward and episode flags per row, in its order of operations;
     rows ``resetting`` (NEXT_STEP autoreset) get reward 0 and no flags."""
-    ts, w_progress, w_jerk, r_collision, r_merged, r_failed = (
-        consts[0], consts[1], consts[2], consts[3], consts[4], consts[5])
     for b in range(v.shape[0]):
         if resetting[b]:
             reward[b] = 0.0
             terminated[b] = False
             truncated[b] = False
             continue
-        jerk = (a[b, 0] - a_before[b]) / ts
-        r = w_progress * v[b, 0] * ts - w_jerk * (jerk * jerk) * ts
-        r = r + r_collision * (1.0 if crashed[b, 0] else 0.0)
-        if merged[b] and not merged_before[b]:
-            r = r + r_merged
-        if merge_failed[b]:
-            r = r + r_failed
-        reward[b] = r
+        reward[b] = vehicle_reward(v[b, 0], a[b, 0], a_before[b], crashed[b, 0],
+                                   merged[b] and not merged_before[b], merge_failed[b])
         term = collided[b] or merge_failed[b]
         terminated[b] = term
         truncated[b] = (not term) and step_count[b] >= horizon[b]
 
 
-_REWARD_CONSTS = np.array([road.TS, W_PROGRESS, W_JERK, R_COLLISION, R_MERGED, R_MERGE_FAILED])
 
 
 def perceive(world: World) -> tuple[np.ndarray, np.ndarray]:
@@ -440,7 +429,7 @@ class MergeVectorEnv(VectorEnv):
         reward = np.empty(self.num_envs)
         terminated = np.empty(self.num_envs, dtype=bool)
         truncated = np.empty(self.num_envs, dtype=bool)
-        _outcome_kernel(_REWARD_CONSTS, w.v, w.a, a_av_before, merged_before, w.merged,
+        _outcome_kernel(w.v, w.a, a_av_before, merged_before, w.merged,
                         w.crashed, w.collided, w.merge_failed, w.step_count, self._horizon,
                         resetting, reward, terminated, truncated)
         self._clipped += clipped

@@ -34,9 +34,10 @@ agents stay until then: the agent list never shrinks mid-episode.
 in the episode); a NaN/inf action, an action of the wrong shape, or a missing or unknown agent
 key raises `ValueError` naming the agent, before any state changes.
 
-**Rewards** (for RL; benchmark scoring never uses them), per agent per step:
-`0.1 * v * Ts` (progress, per m) `- 0.01 * jerk^2 * Ts` (jerk in m/s^3), `-10` to each vehicle
-involved in a collision, and for the AV `+5` on merging and `-10` on a merge failure.
+**Rewards** (for RL; benchmark scoring never uses them), per agent per step
+(`merge_marl.rewards`): `0.1 * min(v, 15 m/s) * Ts` (progress, per m, capped at 15 m/s)
+`- 0.01 * jerk^2 * Ts` (jerk in m/s^3), `-10` to each vehicle involved in a collision, and for
+the AV `+5` on merging and `-10` on a merge failure.
 
 **Infos**: `view` (the named observation, a read-only mapping equal to
 `merge_marl.observation.decode(agent, obs)`, decoded on first access), `collision`,
@@ -65,16 +66,12 @@ from merge_marl.observation import (
     av_observations,
     mv_observations,
 )
+from merge_marl.rewards import vehicle_reward
 from merge_marl.scenario import AnyScenario, ScenarioInstance, get_scenario
 from merge_marl.world import World
 
 #: Bound (m, m/s, m/s^2) of every observation entry; positions stay far inside it.
 OBS_BOUND = 1.0e5
-W_PROGRESS = 0.1
-W_JERK = 0.01
-R_COLLISION = -10.0
-R_MERGED = 5.0
-R_MERGE_FAILED = -10.0
 
 AV_ACTION_LOW = np.array([road.A_MIN, -road.VY_MAX], dtype=np.float32)
 AV_ACTION_HIGH = np.array([road.A_MAX, road.VY_MAX], dtype=np.float32)
@@ -161,7 +158,6 @@ class MergeParallelEnv(ParallelEnv):
         self.agents = self.possible_agents[: 1 + self.instance.n_mv]
         self.horizon = min(self.max_cycles, round(self.instance.duration_s / road.TS))
         self._clipped = dict.fromkeys(self.agents, 0)
-        self._merge_rewarded = False
         self.av_decision = {}
         obs = self._observations()
         infos = self._infos(obs)
@@ -176,17 +172,14 @@ class MergeParallelEnv(ParallelEnv):
             raise RuntimeError("the episode is over; call reset()")
         accel, lateral = self._validated_actions(actions)  # raises before any state change
         w = self.world
-        a_before = w.a.copy()
+        a_before = w.a[0].tolist()
+        merged_before = bool(w.merged[0])
         w.step(accel, lateral)
-        n = len(self.agents)
-        jerk = (w.a[0, :n] - a_before[0, :n]) / road.TS
-        reward = W_PROGRESS * w.v[0, :n] * road.TS - W_JERK * jerk ** 2 * road.TS
-        reward = reward + R_COLLISION * w.crashed[0, :n]  # the episode ends on a collision
-        if w.merged[0] and not self._merge_rewarded:
-            reward[0] += R_MERGED
-            self._merge_rewarded = True
-        if w.merge_failed[0]:
-            reward[0] += R_MERGE_FAILED
+        v, a, crashed = w.v[0].tolist(), w.a[0].tolist(), w.crashed[0].tolist()
+        merged, failed = bool(w.merged[0]), bool(w.merge_failed[0])
+        reward = [vehicle_reward(v[i], a[i], a_before[i], crashed[i],
+                                 i == 0 and merged and not merged_before, i == 0 and failed)
+                  for i in range(len(self.agents))]
 
         terminated = bool(w.done()[0])
         truncated = not terminated and int(w.step_count[0]) >= self.horizon

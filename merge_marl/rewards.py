@@ -1,0 +1,42 @@
+"""The default per-agent reward, one compiled function shared by the PettingZoo env and the
+vector env (so the two cannot drift apart).
+
+Per agent per step (RL convenience; benchmark scoring never uses rewards):
+
+    r = W_PROGRESS * min(v, SPEED_CAP) * Ts - W_JERK * jerk^2 * Ts
+        + R_COLLISION   if the vehicle is part of a collision this step
+        + R_MERGED      (AV only) on the step it merges
+        + R_MERGE_FAILED (AV only) on a merge failure
+
+``v`` in m/s, ``jerk = (a - a_before) / Ts`` in m/s^3. Progress is capped at ``SPEED_CAP``:
+without the cap, the reward paid for speed without limit and a trained AV merged at ~100 m/s.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from merge_marl import road
+
+W_PROGRESS = 0.1
+W_JERK = 0.01
+SPEED_CAP = 15.0
+R_COLLISION = -10.0
+R_MERGED = 5.0
+R_MERGE_FAILED = -10.0
+
+
+@njit(cache=True)
+def vehicle_reward(v: float, a: float, a_before: float, crashed: bool, newly_merged: bool,
+                   merge_failed: bool) -> float:
+    """One vehicle's reward for one step (pass ``False`` for the AV-only flags of an MV)."""
+    ts = road.TS
+    jerk = (a - a_before) / ts
+    r = W_PROGRESS * min(v, SPEED_CAP) * ts - W_JERK * (jerk * jerk) * ts
+    if crashed:
+        r += R_COLLISION
+    if newly_merged:
+        r += R_MERGED
+    if merge_failed:
+        r += R_MERGE_FAILED
+    return r
