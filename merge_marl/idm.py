@@ -1,8 +1,8 @@
 """Batched IDM car-following with the reactive merge decision (DESIGN.md section 6).
 
-Pure functions of MV observations (layout in :mod:`merge_marl.observation`), so the single-agent
-policy (``merge_marl.policies.idm``) and the vector env run the same arithmetic on arrays of any
-leading shape.
+Pure functions of MV observations (layout in :mod:`merge_marl.observation`), compiled with
+Numba, so the single-agent policy (``merge_marl.policies.idm``) and the vector env run the same
+loop on arrays of any leading shape (bit-identical results whatever the batch).
 
 IDM (Treiber): ``a = a_max * [1 - (v / v0)^delta - (s* / gap)^2]``,
 ``s* = s0 + max(0, v T + v dv / (2 sqrt(a_max b)))``, ``dv = v - v_leader``, ``gap`` the
@@ -29,14 +29,16 @@ collision-free with its real leader), capped at ``a_max``.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from merge_marl import games, road
-from merge_marl.observation import MV_INDEX as F
+from merge_marl.observation import MV_INDEX
 
 #: Floor on the gap (m) in IDM's interaction term; a smaller or negative gap brakes fully.
 MIN_GAP = 0.1
@@ -64,84 +66,66 @@ class IDMParams:
         return round(self.reaction_delay / road.TS)
 
 
-class _ScalarOps:
-    """Python-float backend: a single MV's step costs microseconds instead of NumPy overhead."""
+# the kernel reads observation fields by position
+assert [MV_INDEX[f] for f in ("s", "v", "leader_present", "leader_s", "leader_v", "av_s", "av_v",
+                              "av_a", "av_signal")] == [0, 1, 3, 4, 5, 11, 12, 13, 15]
 
-    maximum = staticmethod(max)
-    minimum = staticmethod(min)
-    sqrt = staticmethod(math.sqrt)
-
-    @staticmethod
-    def where(cond, x, y):
-        return x if cond else y
+# Indices of the parameter vector handed to the compiled kernels (constants travel as arguments:
+# Numba's disk cache would not notice a changed constant imported from another module).
+_P_FIELDS = ("s0", "a_max", "b", "delta", "v0", "boost", "min_gap", "coolness", "length",
+             "v_min", "T_game", "t_min", "a_min", "a_lim")
 
 
-class _ArrayOps:
-    """NumPy backend for batches. Same operations in the same order as :class:`_ScalarOps`, so
-    both give bit-identical IEEE-754 results (``+ - * /`` and ``sqrt`` are correctly rounded)."""
-
-    maximum = staticmethod(np.maximum)
-    minimum = staticmethod(np.minimum)
-    sqrt = staticmethod(np.sqrt)
-    where = staticmethod(np.where)
+@functools.lru_cache(maxsize=64)
+def _param_vector(p: IDMParams) -> np.ndarray:
+    return np.array([p.s0, p.a_max, p.b, float(p.delta), p.v0, p.boost_speed, MIN_GAP,
+                     ACC_COOLNESS, road.VEHICLE_LENGTH, games.V_MIN, games.SAFE_HEADWAY,
+                     games.T_MIN, road.A_MIN, road.A_MAX])
 
 
-def _ipow(x, n: int):
-    """Integer power by repeated multiplication (identical for floats and arrays)."""
-    out = x
-    for _ in range(n - 1):
-        out = out * x
-    return out
-
-
-def _idm(ops, v, gap, dv, has_leader, T, p: IDMParams, v0: float):
+@njit(cache=True)
+def _idm(v, gap, dv, has_leader, T, s0, a_max, b, delta, v0, min_gap):
     """IDM acceleration; ``has_leader`` false means the free-road term only."""
-    s_star = p.s0 + ops.maximum(0.0, v * T + v * dv / (2.0 * math.sqrt(p.a_max * p.b)))
-    g = ops.maximum(gap, MIN_GAP)
-    ratio = s_star / g
-    interaction = ops.where(has_leader, ratio * ratio, 0.0)
-    return p.a_max * (1.0 - _ipow(v / v0, p.delta) - interaction)
+    s_star = s0 + max(0.0, v * T + v * dv / (2.0 * math.sqrt(a_max * b)))
+    ratio = s_star / max(gap, min_gap)
+    interaction = ratio * ratio if has_leader else 0.0
+    x = v / v0
+    free = x
+    for _ in range(delta - 1):  # integer power by repeated multiplication
+        free = free * x
+    return a_max * (1.0 - free - interaction)
 
 
-def _acc_blend(ops, a_idm, v, v_lead, a_lead, gap, p: IDMParams):
+@njit(cache=True)
+def _acc_blend(a_idm, v, v_lead, a_lead, gap, a_max, b, min_gap, coolness):
     """Treiber & Kesting's ACC model: IDM blended with the constant-acceleration heuristic
     (CAH), which keeps IDM from over-braking when a vehicle appears in a small gap at a
-    similar speed (a cut-in). ``tanh`` is replaced by the algebraic sigmoid ``x / sqrt(1 + x^2)``
-    (same shape; exact arithmetic keeps the scalar and array paths bit-identical)."""
-    a_l = ops.minimum(a_lead, p.a_max)
-    g = ops.maximum(gap, MIN_GAP)
+    similar speed (a cut-in); ``tanh`` replaced by the algebraic sigmoid ``x / sqrt(1 + x^2)``."""
+    a_l = min(a_lead, a_max)
+    g = max(gap, min_gap)
     dv = v - v_lead
-    braking_leader = v_lead * dv <= -2.0 * g * a_l
-    denom = ops.maximum(v_lead * v_lead - 2.0 * g * a_l, 1e-9)
-    closing = ops.maximum(dv, 0.0)
-    a_cah = ops.where(braking_leader, v * v * a_l / denom, a_l - closing * closing / (2.0 * g))
-    x = (a_idm - a_cah) / p.b
-    blended = (1.0 - ACC_COOLNESS) * a_idm + ACC_COOLNESS * (
-        a_cah + p.b * x / ops.sqrt(1.0 + x * x))
-    return ops.where(a_idm >= a_cah, a_idm, blended)
+    if v_lead * dv <= -2.0 * g * a_l:  # the leader brakes to a stop before the gap closes
+        a_cah = v * v * a_l / max(v_lead * v_lead - 2.0 * g * a_l, 1e-9)
+    else:
+        closing = max(dv, 0.0)
+        a_cah = a_l - closing * closing / (2.0 * g)
+    if a_idm >= a_cah:
+        return a_idm
+    x = (a_idm - a_cah) / b
+    return (1.0 - coolness) * a_idm + coolness * (a_cah + b * x / math.sqrt(1.0 + x * x))
 
 
-def idm_acceleration(v, gap, dv, T, p: IDMParams = IDMParams(), v0: float | None = None):
-    """IDM acceleration (m/s^2) for arrays; ``gap = inf`` means no leader (free road)."""
-    gap = np.asarray(gap, dtype=float)
-    has_leader = np.isfinite(gap)
-    return _idm(_ArrayOps, np.asarray(v, dtype=float), np.where(has_leader, gap, 1.0),
-                np.where(has_leader, dv, 0.0), has_leader, T, p, p.v0 if v0 is None else v0)
-
-
-def _mv_yields(ops, d_av, v_av, d_mv, v_mv, omega, t_lead):
+@njit(cache=True)
+def _mv_yields(d_av, v_av, d_mv, v_mv, omega, t_lead, T, t_min):
     """The MV's best response to AV Merge in the 2x2 game (True = Yield), from the cells
     ``V[Merge, Yield] = -J_mv(Yield)`` and ``V[Merge, Accelerate] = -J_mv(Accelerate) - J_safe``
     of :func:`merge_marl.games.payoff_matrices` (with the MV's leader arrival ``t_lead``),
-    evaluated without building the whole bimatrix.
-    Ties go to Accelerate."""
-    T, t_min = games.SAFE_HEADWAY, games.T_MIN
+    evaluated without building the whole bimatrix. Ties go to Accelerate."""
     own_av, own_mv = d_av / v_av, d_mv / v_mv
-    t_av_merge = ops.maximum(ops.minimum(own_mv - T, own_av), t_min)
+    t_av_merge = max(min(own_mv - T, own_av), t_min)
     a_av_merge = 2.0 * (d_av - v_av * t_av_merge) / (t_av_merge * t_av_merge)
-    t_y = ops.maximum(ops.maximum(own_av + T, own_mv), t_min)
-    t_a = ops.maximum(ops.maximum(ops.minimum(own_av - T, own_mv),
-                                  ops.minimum(t_lead + T, own_mv)), t_min)
+    t_y = max(max(own_av + T, own_mv), t_min)
+    t_a = max(max(min(own_av - T, own_mv), min(t_lead + T, own_mv)), t_min)
     a_y = 2.0 * (d_mv - v_mv * t_y) / (t_y * t_y)
     a_a = 2.0 * (d_mv - v_mv * t_a) / (t_a * t_a)
     cost_yield = omega * t_y + (1 - omega) * (a_y * a_y)
@@ -149,39 +133,71 @@ def _mv_yields(ops, d_av, v_av, d_mv, v_mv, omega, t_lead):
     return cost_yield < cost_accel
 
 
-def _mv_step(ops, o, headway, omega, p: IDMParams, rule: str):
-    """One reactive-IDM evaluation; ``o`` indexes observation fields (list or column arrays)."""
-    s, v = o[F["s"]], o[F["v"]]
-    has_leader = o[F["leader_present"]] > 0.5
-    gap = o[F["leader_s"]] - s - road.VEHICLE_LENGTH
-    dv = v - o[F["leader_v"]]
-    a_real = _idm(ops, v, gap, dv, has_leader, headway, p, p.v0)
+@njit(cache=True)
+def _reactive_idm(obs, headway, omega, prm, game, accel, reactive, yielding):
+    """The reactive IDM of every MV: ``obs`` ``(B, M, MV_OBS_DIM)`` (any strides),
+    ``headway``/``omega`` ``(B, M)``, ``prm`` from :func:`_param_vector`; writes ``accel``,
+    ``reactive`` and ``yielding`` ``(B, M)``. Field indices as in merge_marl.observation."""
+    s0, a_max, b, delta, v0, boost = prm[0], prm[1], prm[2], int(prm[3]), prm[4], prm[5]
+    min_gap, cool, length, v_min, T, t_min = prm[6], prm[7], prm[8], prm[9], prm[10], prm[11]
+    a_min, a_lim = prm[12], prm[13]
+    for i in range(obs.shape[0]):
+        for k in range(obs.shape[1]):
+            o = obs[i, k]
+            s, v = o[0], o[1]
+            has_leader = o[3] > 0.5
+            gap = o[4] - s - length
+            dv = v - o[5]
+            hw = headway[i, k]
+            a_real = _idm(v, gap, dv, has_leader, hw, s0, a_max, b, delta, v0, min_gap)
+            # challenged: the AV arrives first, the MV's real leader arrives before the AV
+            av_s, av_v = o[11], o[12]
+            conflict = max(av_s, 0.0)
+            d_av, d_mv = conflict - av_s, conflict - s
+            va, vm = max(av_v, v_min), max(v, v_min)
+            t_av = d_av / va
+            t_lead = (conflict - o[4]) / max(o[5], v_min) if has_leader else -math.inf
+            is_reactive = o[15] > 0.5 and t_av < d_mv / vm and t_lead <= t_av
+            reactive[i, k] = is_reactive
+            yielding[i, k] = False
+            if not is_reactive:
+                accel[i, k] = min(max(a_real, a_min), a_lim)
+                continue
+            av_gap = av_s - s - length
+            if game:
+                yields = _mv_yields(d_av, va, d_mv, vm, omega[i, k], t_lead, T, t_min)
+            else:
+                yields = av_gap >= s0 + v * hw
+            yielding[i, k] = yields
+            if yields:
+                a_virtual = _idm(v, av_gap, v - av_v, True, hw, s0, a_max, b, delta, v0,
+                                 min_gap)
+                a_virtual = _acc_blend(a_virtual, v, av_v, o[13], av_gap, a_max, b, min_gap,
+                                       cool)
+                a = min(a_real, a_virtual)
+            else:
+                a = min(_idm(v, gap, dv, has_leader, hw, s0, a_max, b, delta, v0 + boost,
+                             min_gap), a_max)
+            accel[i, k] = min(max(a, a_min), a_lim)
 
-    # challenged: the AV arrives first, the MV's real leader arrives before the AV
-    av_s, av_v = o[F["av_s"]], o[F["av_v"]]
-    conflict = ops.maximum(av_s, 0.0)
-    d_av, d_mv = conflict - av_s, conflict - s
-    va, vm = ops.maximum(av_v, games.V_MIN), ops.maximum(v, games.V_MIN)
-    t_av = d_av / va
-    t_lead = ops.where(has_leader, (conflict - o[F["leader_s"]])
-                       / ops.maximum(o[F["leader_v"]], games.V_MIN), -math.inf)
-    reactive = (o[F["av_signal"]] > 0.5) & (t_av < d_mv / vm) & (t_lead <= t_av)
-    if ops is _ScalarOps and not reactive:
-        return min(max(a_real, road.A_MIN), road.A_MAX), False, False
 
-    av_gap = av_s - s - road.VEHICLE_LENGTH
-    if rule == "game":
-        yielding = _mv_yields(ops, d_av, va, d_mv, vm, omega, t_lead)
-    else:
-        yielding = av_gap >= p.s0 + v * headway
-    a_virtual = _idm(ops, v, av_gap, v - av_v, True, headway, p, p.v0)
-    a_virtual = _acc_blend(ops, a_virtual, v, av_v, o[F["av_a"]], av_gap, p)
-    a_yield = ops.minimum(a_real, a_virtual)
-    a_accel = ops.minimum(_idm(ops, v, gap, dv, has_leader, headway, p, p.v0 + p.boost_speed),
-                          p.a_max)
-    accel = ops.where(reactive, ops.where(yielding, a_yield, a_accel), a_real)
-    accel = ops.minimum(ops.maximum(accel, road.A_MIN), road.A_MAX)
-    return accel, reactive, yielding & reactive
+@njit(cache=True)
+def _idm_many(v, gap, dv, T, v0, prm, out):
+    """:func:`_idm` over flat arrays; ``gap = inf`` means no leader."""
+    for i in range(v.shape[0]):
+        lead = math.isfinite(gap[i])
+        out[i] = _idm(v[i], gap[i] if lead else 1.0, dv[i] if lead else 0.0, lead, T[i],
+                      prm[0], prm[1], prm[2], int(prm[3]), v0[i], prm[6])
+
+
+def idm_acceleration(v, gap, dv, T, p: IDMParams = IDMParams(), v0: float | None = None):
+    """IDM acceleration (m/s^2), broadcasting; ``gap = inf`` means no leader (free road)."""
+    args = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in
+                                 (v, gap, dv, T, p.v0 if v0 is None else v0)))
+    flat = [np.ascontiguousarray(a).reshape(-1) for a in args]
+    out = np.empty(flat[0].shape[0])
+    _idm_many(*flat, _param_vector(p), out)
+    return out.reshape(args[0].shape) if args[0].ndim else float(out[0])
 
 
 def mv_acceleration(obs: np.ndarray, headway, omega, p: IDMParams = IDMParams(),
@@ -191,16 +207,33 @@ def mv_acceleration(obs: np.ndarray, headway, omega, p: IDMParams = IDMParams(),
     Returns ``(accel, reactive, yielding)``: the acceleration clipped to the bounds, whether the
     MV is challenged by the AV this step, and whether it yields (only true where reactive).
     ``headway`` (s) and ``omega`` broadcast against ``obs[..., 0]``. A single observation
-    (1-D) returns Python floats/bools and takes a scalar path with bit-identical results.
+    (1-D) returns Python floats/bools. One compiled loop serves every shape, so a batch gives
+    bit-identical results to the same MVs evaluated one by one.
     """
     if rule not in DECISION_RULES:
         raise ValueError(f"unknown MV decision rule {rule!r}; valid: {list(DECISION_RULES)}")
-    obs = np.asarray(obs, dtype=float)
-    if obs.ndim == 1:
-        return _mv_step(_ScalarOps, obs.tolist(), float(headway), float(omega), p, rule)
-    cols = [obs[..., k] for k in range(obs.shape[-1])]
-    return _mv_step(_ArrayOps, cols, np.asarray(headway, dtype=float),
-                    np.asarray(omega, dtype=float), p, rule)
+    obs = np.asarray(obs, dtype=np.float64)
+    prm = _param_vector(p)
+    if obs.ndim == 1:  # one MV (the policy's per-step call): skip the broadcasting machinery
+        out = np.empty((1, 1))
+        flags = np.empty((2, 1, 1), dtype=np.bool_)
+        _reactive_idm(obs.reshape(1, 1, -1), np.full((1, 1), float(headway)),
+                      np.full((1, 1), float(omega)), prm, rule == "game", out, flags[0],
+                      flags[1])
+        return float(out[0, 0]), bool(flags[0, 0, 0]), bool(flags[1, 0, 0])
+    lead = obs.shape[:-1]
+    view = obs.reshape((1,) * (2 - len(lead)) + lead + obs.shape[-1:]) if len(lead) <= 2 \
+        else obs.reshape(-1, 1, obs.shape[-1])  # (B, M, F): any strides, no copy for <= 3-D
+    shape2 = view.shape[:2]
+    hw = np.ascontiguousarray(np.broadcast_to(np.asarray(headway, np.float64), lead)
+                              ).reshape(shape2)
+    om = np.ascontiguousarray(np.broadcast_to(np.asarray(omega, np.float64), lead)
+                              ).reshape(shape2)
+    accel = np.empty(shape2)
+    reactive = np.empty(shape2, dtype=np.bool_)
+    yielding = np.empty(shape2, dtype=np.bool_)
+    _reactive_idm(view, hw, om, prm, rule == "game", accel, reactive, yielding)
+    return accel.reshape(lead), reactive.reshape(lead), yielding.reshape(lead)
 
 
 class DelayLine:
