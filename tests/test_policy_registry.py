@@ -78,4 +78,7 @@ def test_rgb_frames_show_the_scene():
     later = env.render()
     assert later.shape == first.shape and not np.array_equal(first, later)
     assert len(np.unique(first.reshape(-1, 3), axis=0)) > 5  # road, ramp, cars, text
-    assert merge_marl.parallel_env().render() is None  # no render_mode: warns, returns None
+    plain = merge_marl.parallel_env()
+    plain.reset(seed=0)
+    with pytest.warns(UserWarning, match="render_mode"):
+        assert plain.render() is None  # no render_mode: warns, returns None
