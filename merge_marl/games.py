@@ -32,6 +32,7 @@ dimensions, so the same code serves one game or a batch of them.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 #: The game's safe time headway T (s), DESIGN.md section 7.
 SAFE_HEADWAY = 1.5
@@ -62,6 +63,47 @@ def mean_acceleration(d, v, t):
     return 2.0 * (d - v * t) / (t * t)
 
 
+@njit(cache=True)
+def _game_kernel(d_av, v_av, d_mv, v_mv, w_av, w_mv, t_lead, T, t_min, times, U, V):
+    """The game of every row of the flat inputs: ``times`` ``(n, 4)`` = AV Yield, AV Merge, MV
+    Yield, MV Accelerate arrival times (s); ``U``, ``V`` ``(n, 4)`` = cells (Y,Y), (Y,A), (M,Y),
+    (M,A) of the AV's and the MV's payoffs. One compiled loop for one game or a batch."""
+    for i in range(d_av.shape[0]):
+        own_av = d_av[i] / max(v_av[i], V_MIN)
+        own_mv = d_mv[i] / max(v_mv[i], V_MIN)
+        behind_lead = t_lead[i] + T
+        t = (max(max(own_mv + T, own_av), t_min),                    # AV Yield: >= T after
+             max(min(own_mv - T, own_av), t_min),                    # AV Merge: >= T before
+             max(max(own_av + T, own_mv), t_min),                    # MV Yield
+             max(max(min(own_av - T, own_mv), min(behind_lead, own_mv)), t_min))  # MV Acc.
+        a = (2.0 * (d_av[i] - v_av[i] * t[0]) / (t[0] * t[0]),
+             2.0 * (d_av[i] - v_av[i] * t[1]) / (t[1] * t[1]),
+             2.0 * (d_mv[i] - v_mv[i] * t[2]) / (t[2] * t[2]),
+             2.0 * (d_mv[i] - v_mv[i] * t[3]) / (t[3] * t[3]))
+        for k in range(4):
+            times[i, k] = t[k]
+        for av in range(2):          # 0 Yield, 1 Merge
+            own = w_av[i] * t[av] + (1 - w_av[i]) * (a[av] * a[av])
+            for mv in range(2):      # 0 Yield, 1 Accelerate
+                own_m = w_mv[i] * t[2 + mv] + (1 - w_mv[i]) * (a[2 + mv] * a[2 + mv])
+                conflict = 1.0 if av == mv else 0.0  # (Yield, Yield) and (Merge, Accelerate)
+                safety = abs(a[av] + a[2 + mv])
+                U[i, 2 * av + mv] = -(own + conflict * safety)
+                V[i, 2 * av + mv] = -(own_m + conflict * safety)
+
+
+def _solve_games(d_av, v_av, d_mv, v_mv, omega_av, omega_mv, T, t_min, t_lead):
+    """Broadcast the inputs, run :func:`_game_kernel`, return ``(shape, times, U, V)``."""
+    args = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in
+                                 (d_av, v_av, d_mv, v_mv, omega_av, omega_mv, t_lead)))
+    shape = args[0].shape
+    flat = [np.ascontiguousarray(x).reshape(-1) for x in args]
+    n = flat[0].shape[0]
+    times, U, V = np.empty((n, 4)), np.empty((n, 4)), np.empty((n, 4))
+    _game_kernel(*flat, float(T), float(t_min), times, U, V)
+    return shape, times, U, V
+
+
 def arrival_times(d_av, v_av, d_mv, v_mv, T: float = SAFE_HEADWAY, t_min: float = T_MIN,
                   t_lead=-np.inf):
     """Arrival times (s) per strategy.
@@ -69,16 +111,8 @@ def arrival_times(d_av, v_av, d_mv, v_mv, T: float = SAFE_HEADWAY, t_min: float 
     Returns ``t_av[..., (Yield, Merge)]`` and ``t_mv[..., (Yield, Accelerate)]``. ``t_lead``
     (s) is the projected arrival of the MV's main-lane leader (``-inf``: none).
     """
-    own_av = np.asarray(d_av, dtype=float) / np.maximum(v_av, V_MIN)
-    own_mv = np.asarray(d_mv, dtype=float) / np.maximum(v_mv, V_MIN)
-    behind_lead = np.asarray(t_lead, dtype=float) + T
-    av_merge = np.minimum(own_mv - T, own_av)
-    av_yield = np.maximum(own_mv + T, own_av)
-    mv_yield = np.maximum(own_av + T, own_mv)
-    mv_accel = np.maximum(np.minimum(own_av - T, own_mv), np.minimum(behind_lead, own_mv))
-    t_av = np.stack([av_yield, av_merge], axis=-1)
-    t_mv = np.stack([mv_yield, mv_accel], axis=-1)
-    return np.maximum(t_av, t_min), np.maximum(t_mv, t_min)
+    shape, times, _, _ = _solve_games(d_av, v_av, d_mv, v_mv, 0.5, 0.5, T, t_min, t_lead)
+    return times[:, :2].reshape((*shape, 2)), times[:, 2:].reshape((*shape, 2))
 
 
 def payoff_matrices(d_av, v_av, d_mv, v_mv, omega_av, omega_mv,
@@ -87,22 +121,10 @@ def payoff_matrices(d_av, v_av, d_mv, v_mv, omega_av, omega_mv,
 
     ``d`` are distances to the conflict point (m), ``v`` speeds (m/s), ``omega`` the styles,
     ``t_lead`` (s) the projected arrival of the MV's leader (see :func:`arrival_times`).
+    Every argument broadcasts; one compiled loop (:func:`_game_kernel`) evaluates the games.
     """
-    t_av, t_mv = arrival_times(d_av, v_av, d_mv, v_mv, T, t_min, t_lead)
-    a_av = mean_acceleration(np.asarray(d_av, float)[..., None], np.asarray(v_av, float)[..., None],
-                             t_av)
-    a_mv = mean_acceleration(np.asarray(d_mv, float)[..., None], np.asarray(v_mv, float)[..., None],
-                             t_mv)
-    w_av = np.asarray(omega_av, dtype=float)[..., None, None]
-    w_mv = np.asarray(omega_mv, dtype=float)[..., None, None]
-    # cell (i, j): AV plays i, MV plays j
-    own_av = w_av * t_av[..., :, None] + (1 - w_av) * (a_av ** 2)[..., :, None]
-    own_mv = w_mv * t_mv[..., None, :] + (1 - w_mv) * (a_mv ** 2)[..., None, :]
-    safety = np.abs(a_av[..., :, None] + a_mv[..., None, :])
-    conflict = np.array([[1.0, 0.0], [0.0, 1.0]])  # (Yield, Yield) and (Merge, Accelerate)
-    U = -(own_av + conflict * safety)
-    V = -(own_mv + conflict * safety)
-    return U, V
+    shape, _, U, V = _solve_games(d_av, v_av, d_mv, v_mv, omega_av, omega_mv, T, t_min, t_lead)
+    return U.reshape((*shape, 2, 2)), V.reshape((*shape, 2, 2))
 
 
 def mv_yields_to_merge(d_av, v_av, d_mv, v_mv, omega_mv,

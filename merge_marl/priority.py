@@ -65,7 +65,8 @@ class PriorityQueue:
         if o.merged or len(o.ids) == 0:
             return None
         t_av, t_mv = arrival_times(o)
-        candidates = (t_mv > t_av) & ~np.isin(o.ids, list(self.yielded))
+        not_yielded = np.array([i not in self.yielded for i in o.ids.tolist()], dtype=bool)
+        candidates = (t_mv > t_av) & not_yielded
         if not candidates.any():
             return None
         return int(o.ids[candidates][np.argmin(t_mv[candidates])])
