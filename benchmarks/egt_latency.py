@@ -86,7 +86,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--episodes", type=int, default=3)
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--json", default="egt_latency.json")
+    ap.add_argument("--json", default=None, help="also write the results to this JSON file")
     args = ap.parse_args()
     snaps, mpc_inputs = collect(args.episodes)
     game = time_game(snaps, args.repeats)
@@ -107,8 +107,9 @@ def main() -> None:
         r = res[name]
         print(f"{name:14s} p50 {r['p50']:.4f} ms  p95 {r['p95']:.4f} ms  (n={r['n']})")
     print(f"episode (S1, EGT + IDM) median {res['episode_s']['median']:.3f} s")
-    with open(args.json, "w") as f:
-        json.dump(res, f, indent=2)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(res, f, indent=2)
 
 
 if __name__ == "__main__":
