@@ -85,6 +85,8 @@ _MV_BOUNDS = tuple(zip(MV_ACTION_LOW.tolist(), MV_ACTION_HIGH.tolist(), strict=T
 
 def _as_floats(agent: str, action: Any) -> list[float]:
     """The action as a flat list of Python floats, or a ValueError naming the agent."""
+    if isinstance(action, np.ndarray) and action.ndim == 1 and action.dtype.kind == "f":
+        return action.tolist()  # the common case, without a conversion round trip
     try:
         return np.asarray(action, dtype=np.float64).reshape(-1).tolist()
     except (TypeError, ValueError):
