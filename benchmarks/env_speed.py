@@ -77,8 +77,8 @@ def bench_pettingzoo(scenario: str, seconds: float, repeats: int) -> dict:
     return {**out, "vehicles": len(env.possible_agents), "sim_s_per_step": road.TS}
 
 
-def bench_av_env(scenario: str, seconds: float, repeats: int) -> dict:
-    env = merge_marl.av_env(scenario)
+def _episodes_runner(env, action):
+    """A ``run(budget)`` that steps a Gymnasium env through seeded episodes for ``budget`` s."""
 
     def run(budget: float) -> int:
         steps, seed, t_end = 0, 0, time.perf_counter() + budget
@@ -87,12 +87,17 @@ def bench_av_env(scenario: str, seconds: float, repeats: int) -> dict:
             seed += 1
             done = False
             while not done:
-                _, _, term, trunc, _ = env.step(AV_ACTION)
+                _, _, term, trunc, _ = env.step(action)
                 done = term or trunc
                 steps += 1
         return steps
 
-    out = _timed(run, seconds, repeats)
+    return run
+
+
+def bench_av_env(scenario: str, seconds: float, repeats: int) -> dict:
+    env = merge_marl.av_env(scenario)
+    out = _timed(_episodes_runner(env, AV_ACTION), seconds, repeats)
     return {**out, "vehicles": env.parallel_env.n_mv_max + 1, "sim_s_per_step": road.TS}
 
 
@@ -124,20 +129,7 @@ def bench_highway(seconds: float, repeats: int) -> dict:
     env.reset(seed=0)
     cfg = env.unwrapped.config
     idle = 1  # DiscreteMetaAction: 0 LANE_LEFT, 1 IDLE, 2 LANE_RIGHT, 3 FASTER, 4 SLOWER
-
-    def run(budget: float) -> int:
-        steps, seed, t_end = 0, 0, time.perf_counter() + budget
-        while time.perf_counter() < t_end:
-            env.reset(seed=seed)
-            seed += 1
-            done = False
-            while not done:
-                _, _, term, trunc, _ = env.step(idle)
-                done = term or trunc
-                steps += 1
-        return steps
-
-    out = _timed(run, seconds, repeats)
+    out = _timed(_episodes_runner(env, idle), seconds, repeats)
     n_veh = len(env.unwrapped.road.vehicles)
     import highway_env as he
     return {**out, "vehicles": n_veh, "sim_s_per_step": 1.0 / cfg["policy_frequency"],

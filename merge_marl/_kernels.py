@@ -25,15 +25,14 @@ _L = road.VEHICLE_LENGTH
 
 
 @njit(cache=True)
-def _sorted_main(s_row, main_row, out_idx):
-    """Write the main-lane vehicle indices of one row into ``out_idx`` sorted by ``(s, index)``
-    (insertion sort: N is at most ~21); return how many there are."""
+def _sorted_indices(keys, mask, out_idx):
+    """Write the indices ``i`` with ``mask[i]`` into ``out_idx`` sorted by ``(keys[i], i)``
+    (a stable insertion sort: N is at most ~21); return how many there are."""
     m = 0
-    for i in range(s_row.shape[0]):
-        if main_row[i]:
+    for i in range(keys.shape[0]):
+        if mask[i]:
             j = m
-            # shift larger keys right; equal s keeps index order (stable)
-            while j > 0 and s_row[out_idx[j - 1]] > s_row[i]:
+            while j > 0 and keys[out_idx[j - 1]] > keys[i]:  # equal keys keep index order
                 out_idx[j] = out_idx[j - 1]
                 j -= 1
             out_idx[j] = i
@@ -53,7 +52,7 @@ def neighbours(s, active, merged, leader, follower):
             leader[b, i] = -1
             follower[b, i] = -1
         main[0] = merged[b]
-        m = _sorted_main(s[b], main, order)
+        m = _sorted_indices(s[b], main, order)
         for k in range(m - 1):
             leader[b, order[k]] = order[k + 1]
             follower[b, order[k + 1]] = order[k]
@@ -141,6 +140,7 @@ def av_observations(s, v, a, y, merged, active, conv_length, n_slots, out):
     B, N = s.shape
     order = np.empty(N, dtype=np.int64)
     dist = np.empty(N, dtype=np.float64)
+    mvs = np.empty(N, dtype=np.bool_)
     for b in range(B):
         o = out[b]
         o[:] = 0.0
@@ -150,16 +150,10 @@ def av_observations(s, v, a, y, merged, active, conv_length, n_slots, out):
         o[3] = y[b]
         o[4] = conv_length[b] - s[b, 0]
         o[5] = 1.0 if merged[b] else 0.0
-        m = 0
-        for i in range(1, N):  # insertion sort of the active MVs by distance
-            if active[b, i]:
-                dist[i] = abs(s[b, i] - s[b, 0])
-                j = m
-                while j > 0 and dist[order[j - 1]] > dist[i]:
-                    order[j] = order[j - 1]
-                    j -= 1
-                order[j] = i
-                m += 1
+        for i in range(N):
+            mvs[i] = i > 0 and active[b, i]
+            dist[i] = abs(s[b, i] - s[b, 0])
+        m = _sorted_indices(dist, mvs, order)
         for k in range(min(m, n_slots)):
             i = order[k]
             base = 6 + 5 * k
