@@ -52,6 +52,9 @@ def game_distances(s_av, v_av, s_mv, v_mv):
     AV's own position once it is in the convergence area (there the AV's cut-in happens where it
     is). Returns ``(d_av, v_av, d_mv, v_mv)`` in m and m/s with speeds floored at :data:`V_MIN`.
     """
+    if all(isinstance(x, float | int) for x in (s_av, v_av, s_mv, v_mv)):  # one pair: floats
+        conflict = max(float(s_av), 0.0)
+        return conflict - s_av, max(float(v_av), V_MIN), conflict - s_mv, max(float(v_mv), V_MIN)
     s_av = np.asarray(s_av, dtype=float)
     conflict = np.maximum(s_av, 0.0)
     return (conflict - s_av, np.maximum(v_av, V_MIN), conflict - np.asarray(s_mv, dtype=float),
@@ -64,32 +67,50 @@ def mean_acceleration(d, v, t):
 
 
 @njit(cache=True)
+def _game_row(d_av, v_av, d_mv, v_mv, w_av, w_mv, t_lead, T, t_min, times, U, V, i):
+    """One game into row ``i`` of ``times`` ``(., 4)`` = AV Yield, AV Merge, MV Yield, MV
+    Accelerate arrival times (s) and ``U``, ``V`` ``(., 4)`` = cells (Y,Y), (Y,A), (M,Y), (M,A)
+    of the AV's and the MV's payoffs."""
+    own_av = d_av / max(v_av, V_MIN)
+    own_mv = d_mv / max(v_mv, V_MIN)
+    behind_lead = t_lead + T
+    t = (max(max(own_mv + T, own_av), t_min),                    # AV Yield: >= T after
+         max(min(own_mv - T, own_av), t_min),                    # AV Merge: >= T before
+         max(max(own_av + T, own_mv), t_min),                    # MV Yield
+         max(max(min(own_av - T, own_mv), min(behind_lead, own_mv)), t_min))  # MV Accelerate
+    a = (2.0 * (d_av - v_av * t[0]) / (t[0] * t[0]),
+         2.0 * (d_av - v_av * t[1]) / (t[1] * t[1]),
+         2.0 * (d_mv - v_mv * t[2]) / (t[2] * t[2]),
+         2.0 * (d_mv - v_mv * t[3]) / (t[3] * t[3]))
+    for k in range(4):
+        times[i, k] = t[k]
+    for av in range(2):          # 0 Yield, 1 Merge
+        own = w_av * t[av] + (1 - w_av) * (a[av] * a[av])
+        for mv in range(2):      # 0 Yield, 1 Accelerate
+            own_m = w_mv * t[2 + mv] + (1 - w_mv) * (a[2 + mv] * a[2 + mv])
+            conflict = 1.0 if av == mv else 0.0  # (Yield, Yield) and (Merge, Accelerate)
+            safety = abs(a[av] + a[2 + mv])
+            U[i, 2 * av + mv] = -(own + conflict * safety)
+            V[i, 2 * av + mv] = -(own_m + conflict * safety)
+
+
+@njit(cache=True)
 def _game_kernel(d_av, v_av, d_mv, v_mv, w_av, w_mv, t_lead, T, t_min, times, U, V):
-    """The game of every row of the flat inputs: ``times`` ``(n, 4)`` = AV Yield, AV Merge, MV
-    Yield, MV Accelerate arrival times (s); ``U``, ``V`` ``(n, 4)`` = cells (Y,Y), (Y,A), (M,Y),
-    (M,A) of the AV's and the MV's payoffs. One compiled loop for one game or a batch."""
+    """:func:`_game_row` for every row of the flat inputs: one loop for one game or a batch."""
     for i in range(d_av.shape[0]):
-        own_av = d_av[i] / max(v_av[i], V_MIN)
-        own_mv = d_mv[i] / max(v_mv[i], V_MIN)
-        behind_lead = t_lead[i] + T
-        t = (max(max(own_mv + T, own_av), t_min),                    # AV Yield: >= T after
-             max(min(own_mv - T, own_av), t_min),                    # AV Merge: >= T before
-             max(max(own_av + T, own_mv), t_min),                    # MV Yield
-             max(max(min(own_av - T, own_mv), min(behind_lead, own_mv)), t_min))  # MV Acc.
-        a = (2.0 * (d_av[i] - v_av[i] * t[0]) / (t[0] * t[0]),
-             2.0 * (d_av[i] - v_av[i] * t[1]) / (t[1] * t[1]),
-             2.0 * (d_mv[i] - v_mv[i] * t[2]) / (t[2] * t[2]),
-             2.0 * (d_mv[i] - v_mv[i] * t[3]) / (t[3] * t[3]))
-        for k in range(4):
-            times[i, k] = t[k]
-        for av in range(2):          # 0 Yield, 1 Merge
-            own = w_av[i] * t[av] + (1 - w_av[i]) * (a[av] * a[av])
-            for mv in range(2):      # 0 Yield, 1 Accelerate
-                own_m = w_mv[i] * t[2 + mv] + (1 - w_mv[i]) * (a[2 + mv] * a[2 + mv])
-                conflict = 1.0 if av == mv else 0.0  # (Yield, Yield) and (Merge, Accelerate)
-                safety = abs(a[av] + a[2 + mv])
-                U[i, 2 * av + mv] = -(own + conflict * safety)
-                V[i, 2 * av + mv] = -(own_m + conflict * safety)
+        _game_row(d_av[i], v_av[i], d_mv[i], v_mv[i], w_av[i], w_mv[i], t_lead[i], T, t_min,
+                  times, U, V, i)
+
+
+@njit(cache=True)
+def _threshold_one(d_av, v_av, d_mv, v_mv, t_lead, T, t_min):
+    """:func:`mv_yield_threshold` of one game (the same operations as its array path)."""
+    times, U, V = np.empty((2, 4)), np.empty((2, 4)), np.empty((2, 4))
+    _game_row(d_av, v_av, d_mv, v_mv, 0.5, 0.0, t_lead, T, t_min, times, U, V, 0)
+    _game_row(d_av, v_av, d_mv, v_mv, 0.5, 1.0, t_lead, T, t_min, times, U, V, 1)
+    c0 = V[0, 2] - V[0, 3]
+    c1 = (V[1, 2] - V[1, 3]) - c0
+    return -c0 / c1 if c1 != 0 else np.nan
 
 
 def _solve_games(d_av, v_av, d_mv, v_mv, omega_av, omega_mv, T, t_min, t_lead):
@@ -144,6 +165,9 @@ def mv_yield_threshold(d_av, v_av, d_mv, v_mv, T: float = SAFE_HEADWAY, t_min: f
     ``V[M, Y] - V[M, A]`` is affine in ``omega``: ``c0 + c1 * omega``; the threshold is
     ``-c0 / c1`` (NaN when ``c1 == 0``).
     """
+    if all(isinstance(x, float | int) for x in (d_av, v_av, d_mv, v_mv, t_lead)):
+        return _threshold_one(float(d_av), float(v_av), float(d_mv), float(v_mv),
+                              float(t_lead), float(T), float(t_min))  # one game: no arrays
     _, V0 = payoff_matrices(d_av, v_av, d_mv, v_mv, 0.5, 0.0, T, t_min, t_lead)
     _, V1 = payoff_matrices(d_av, v_av, d_mv, v_mv, 0.5, 1.0, T, t_min, t_lead)
     c0 = V0[..., AV_MERGE, MV_YIELD] - V0[..., AV_MERGE, MV_ACCELERATE]
@@ -203,18 +227,33 @@ def corner_eigenvalues(U, V) -> np.ndarray:
     ``lambda_1 = (1 - 2p)(E_AV1 - E_AV2)`` and ``lambda_2 = (1 - 2q)(E_MV1 - E_MV2)``.
     Returns ``(..., 4, 2)``, corners in the order of :data:`CORNERS`.
     """
-    U, V = _check_bimatrix(U, V)
+    return _corner_eigenvalues(*_check_bimatrix(U, V))
+
+
+def _corner_eigenvalues(U: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """:func:`corner_eigenvalues` of already validated float arrays."""
     U, V = np.broadcast_arrays(U, V)
-    out = []
-    for p, q in CORNERS:
-        du, dv = payoff_advantages(U, V, p, q)
-        out.append(np.stack([(1 - 2 * p) * du, (1 - 2 * q) * dv], axis=-1))
-    return np.stack(out, axis=-2)
+    # E_AV1 - E_AV2 at q = 0 and q = 1, E_MV1 - E_MV2 at p = 0 and p = 1
+    du0, du1 = U[..., 0, 1] - U[..., 1, 1], U[..., 0, 0] - U[..., 1, 0]
+    dv0, dv1 = V[..., 1, 0] - V[..., 1, 1], V[..., 0, 0] - V[..., 0, 1]
+    lam1 = np.stack([du0, du1, -du0, -du1], axis=-1)  # (1 - 2p) * du(q), CORNERS order
+    lam2 = np.stack([dv0, -dv0, dv1, -dv1], axis=-1)  # (1 - 2q) * dv(p)
+    return np.stack([lam1, lam2], axis=-1)
 
 
 def ess_mask(U, V) -> np.ndarray:
     """``(..., 4)`` bool: the corner (order :data:`CORNERS`) is an ESS (both eigenvalues < 0)."""
     return np.all(corner_eigenvalues(U, V) < 0, axis=-1)
+
+
+def _ess_corners(U: np.ndarray, V: np.ndarray) -> list[tuple[int, int]]:
+    """The ESS corners of one validated 2x2 game (the eigenvalues of
+    :func:`_corner_eigenvalues`, in Python floats: the planner calls this at 5 Hz)."""
+    (u00, u01), (u10, u11) = U.tolist()
+    (v00, v01), (v10, v11) = V.tolist()
+    du0, du1, dv0, dv1 = u01 - u11, u00 - u10, v10 - v11, v00 - v01
+    lam = ((du0, dv0), (du1, -dv0), (-du0, dv1), (-du1, -dv1))  # CORNERS order
+    return [c for c, (l1, l2) in zip(CORNERS, lam, strict=True) if l1 < 0 and l2 < 0]
 
 
 def ess(U, V) -> list[tuple[int, int]]:
@@ -229,8 +268,7 @@ def ess(U, V) -> list[tuple[int, int]]:
     if U.shape != (2, 2) or V.shape != (2, 2):
         raise ValueError(f"ess() takes one game (2x2 matrices), got shapes {U.shape}, {V.shape}; "
                          "use ess_mask() for batches")
-    mask = ess_mask(U, V)
-    return [c for c, ok in zip(CORNERS, mask, strict=True) if ok]
+    return _ess_corners(U, V)
 
 
 def interior_rest_point(U, V) -> tuple[float, float] | None:
@@ -294,7 +332,7 @@ def solve_game(U, V) -> tuple[float, float, str]:
       rule ``p* < q*`` reads as Yield (the cautious choice).
     """
     U, V = _check_bimatrix(U, V)
-    corners = ess(U, V)
+    corners = _ess_corners(U, V) if U.shape == V.shape == (2, 2) else ess(U, V)
     if corners:
         p, q = max(corners, key=lambda c: (_corner_payoff(U, c), -CORNERS.index(c)))
         return float(p), float(q), f"({p}, {q})"

@@ -192,8 +192,13 @@ def _idm_many(v, gap, dv, T, v0, prm, out):
 
 def idm_acceleration(v, gap, dv, T, p: IDMParams = IDMParams(), v0: float | None = None):
     """IDM acceleration (m/s^2), broadcasting; ``gap = inf`` means no leader (free road)."""
+    v0 = p.v0 if v0 is None else v0
+    if all(isinstance(x, float | int) for x in (v, gap, dv, T, v0)):  # one vehicle: no arrays
+        lead = math.isfinite(gap)
+        return _idm(float(v), float(gap) if lead else 1.0, float(dv) if lead else 0.0, lead,
+                    float(T), p.s0, p.a_max, p.b, p.delta, float(v0), MIN_GAP)
     args = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in
-                                 (v, gap, dv, T, p.v0 if v0 is None else v0)))
+                                 (v, gap, dv, T, v0)))
     flat = [np.ascontiguousarray(a).reshape(-1) for a in args]
     out = np.empty(flat[0].shape[0])
     _idm_many(*flat, _param_vector(p), out)

@@ -182,3 +182,20 @@ def test_ess_interval_of_worked_example():
     lo, hi = games.ess_interval(110, 10, 121.6, 10, 0.5, (0, 0))
     assert lo == pytest.approx(0.29738, abs=1e-5) and hi == np.inf
     assert np.isnan(games.ess_interval(110, 10, 121.6, 10, 0.5, (1, 1))[0])
+
+
+def test_one_game_paths_equal_the_batched_paths():
+    """The scalar shortcuts (one game, no arrays) give the batched results to the bit."""
+    rng = np.random.default_rng(7)
+    n = 500
+    d_av, v_av = rng.uniform(-5, 150, n), rng.uniform(0, 15, n)
+    d_mv, v_mv = rng.uniform(-20, 200, n), rng.uniform(0, 15, n)
+    t_lead = np.where(rng.uniform(size=n) < 0.5, -np.inf, rng.uniform(0, 20, n))
+    batch = games.mv_yield_threshold(d_av, v_av, d_mv, v_mv, 1.5, 0.5, t_lead)
+    one = [games.mv_yield_threshold(float(d_av[i]), float(v_av[i]), float(d_mv[i]),
+                                    float(v_mv[i]), 1.5, 0.5, float(t_lead[i])) for i in range(n)]
+    assert np.array_equal(batch, np.array(one), equal_nan=True)
+    U, V = games.payoff_matrices(d_av, v_av, d_mv, v_mv, 0.4, 0.6, 1.5, 0.5, t_lead)
+    U0, V0 = games.payoff_matrices(d_av[3], v_av[3], d_mv[3], v_mv[3], 0.4, 0.6, 1.5, 0.5,
+                                   t_lead[3])
+    assert np.array_equal(U[3], U0) and np.array_equal(V[3], V0)
