@@ -197,20 +197,13 @@ def constant_speed(s: float, v: float, horizon: int) -> tuple[np.ndarray, np.nda
     return s + v * road.TS * k, np.full(horizon + 1, v)
 
 
-class NEMPCPolicy(BasePlanner):
-    """NE-MPC baseline: per-step static Nash game (nominal MV style), chosen branch by the MPC.
+class MPCPlanner(BasePlanner):
+    """Glue of the MPC-based baselines (NE-MPC, SE-MPC): one :class:`LongitudinalMPC` per
+    instance, its failures counted and its fallback used, and the queue's opponent and leader
+    turned into the inputs of the 2x2 forward simulation."""
 
-    See the module docstring for the formulation, source and every chosen number.
-    """
-
-    description = "static 2x2 Nash game each step (nominal MV style) + branch MPC (CVXPY/Clarabel)"
-
-    def __init__(self, decision_every: int = 5, v_des: float = 12.0, beta_nominal: float = 0.5,
-                 horizon: int = 30) -> None:
+    def __init__(self, decision_every: int, v_des: float, horizon: int) -> None:
         super().__init__(decision_every, v_des)
-        if not 0.0 <= beta_nominal <= 1.0:
-            raise ValueError(f"beta_nominal must be in [0, 1], got {beta_nominal!r}")
-        self.beta_nominal = beta_nominal
         self.mpc = LongitudinalMPC(horizon=horizon)
 
     def _solver_failures(self) -> int:
@@ -222,18 +215,46 @@ class NEMPCPolicy(BasePlanner):
     def _mpc_fallback(self, a_prev: float) -> float:
         return self.mpc.fallback(a_prev)
 
-    def decide(self, o: Observed) -> tuple[np.ndarray, dict[str, Any]]:
+    def _interaction(self, o: Observed):
+        """``(opponent, its state, leader prediction, joint rollout)`` from the queue; the
+        state and rollout are None when the AV has no opponent."""
         N = self.mpc.horizon
         opp, leader = queue_neighbours(self.queue, o)
         lead = self._mv_state(o, leader)
         lead_pred = constant_speed(lead[0], lead[1], N) if lead else (None, None)
         mv = self._mv_state(o, opp)
         if mv is None:
-            res = self.mpc.solve(o.s, o.v, o.a, self.v_des, "merge", None, None, *lead_pred)
-            return plan_from(res, self.mpc.fallback(o.a), self.decision_every), {
-                "decision": "merge", "opponent": None, "mpc_ok": res.ok}
+            return opp, None, lead_pred, None
         roll = simulate_joint(o.s, o.v, o.a, *mv, leader_s=lead[0] if lead else None,
                               leader_v=lead[1] if lead else None, v_des=self.v_des, steps=N)
+        return opp, mv, lead_pred, roll
+
+    def _merge_without_opponent(self, o: Observed, lead_pred) -> tuple[np.ndarray, dict]:
+        """No MV to play against: the merge branch behind the leader (if any)."""
+        res = self.mpc.solve(o.s, o.v, o.a, self.v_des, "merge", None, None, *lead_pred)
+        return plan_from(res, self.mpc.fallback(o.a), self.decision_every), {
+            "decision": "merge", "opponent": None, "mpc_ok": res.ok}
+
+
+class NEMPCPolicy(MPCPlanner):
+    """NE-MPC baseline: per-step static Nash game (nominal MV style), chosen branch by the MPC.
+
+    See the module docstring for the formulation, source and every chosen number.
+    """
+
+    description = "static 2x2 Nash game each step (nominal MV style) + branch MPC (CVXPY/Clarabel)"
+
+    def __init__(self, decision_every: int = 5, v_des: float = 12.0, beta_nominal: float = 0.5,
+                 horizon: int = 30) -> None:
+        if not 0.0 <= beta_nominal <= 1.0:
+            raise ValueError(f"beta_nominal must be in [0, 1], got {beta_nominal!r}")
+        super().__init__(decision_every, v_des, horizon)
+        self.beta_nominal = beta_nominal
+
+    def decide(self, o: Observed) -> tuple[np.ndarray, dict[str, Any]]:
+        opp, mv, lead_pred, roll = self._interaction(o)
+        if mv is None:
+            return self._merge_without_opponent(o, lead_pred)
         C_av, C_mv = roll.c_av(), roll.c_mv(self.beta_nominal)
         eq = nash_decision(C_av, C_mv)
         branch = "merge" if eq["merge"] else "yield"

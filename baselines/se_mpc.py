@@ -34,14 +34,13 @@ from typing import Any
 
 import numpy as np
 
-from merge_marl.baselines.ne_mpc import BasePlanner, constant_speed, plan_from, queue_neighbours
+from merge_marl.baselines.ne_mpc import MPCPlanner, plan_from
 from merge_marl.equilibria import best_response
-from merge_marl.forward_sim import simulate_joint
-from merge_marl.mpc import LongitudinalMPC, constant_acceleration_prediction
+from merge_marl.mpc import constant_acceleration_prediction
 from merge_marl.priority import Observed
 
 
-class SEMPCPolicy(BasePlanner):
+class SEMPCPolicy(MPCPlanner):
     """SE-MPC baseline: AV-led Stackelberg game on QP costs, MV aggressiveness estimated online.
 
     See the module docstring for the formulation, source and every chosen number.
@@ -53,7 +52,6 @@ class SEMPCPolicy(BasePlanner):
     def __init__(self, decision_every: int = 5, v_des: float = 12.0, horizon: int = 30,
                  decay_time: float = 2.0, forgetting: float = 0.98, prior: float = 0.5,
                  prior_weight: float = 1.0) -> None:
-        super().__init__(decision_every, v_des)
         if not 0.0 < forgetting <= 1.0:
             raise ValueError(f"forgetting must be in (0, 1], got {forgetting!r}")
         if not 0.0 <= prior <= 1.0 or prior_weight <= 0:
@@ -62,20 +60,14 @@ class SEMPCPolicy(BasePlanner):
             raise ValueError(f"decay_time must be > 0 s, got {decay_time!r}")
         self.decay_time, self.forgetting = decay_time, forgetting
         self.prior, self.prior_weight = prior, prior_weight
-        self.mpc = LongitudinalMPC(horizon=horizon)
+        super().__init__(decision_every, v_des, horizon)
         self._reset_state()
 
     def _reset_state(self) -> None:
-        self.mpc.solver_failures = 0
+        super()._reset_state()
         self._num: dict[int, float] = {}
         self._den: dict[int, float] = {}
         self._pred: tuple[int, np.ndarray, np.ndarray, int] | None = None  # mv, a_Y, a_A, k
-
-    def _solver_failures(self) -> int:
-        return self._failures + self.mpc.solver_failures
-
-    def _mpc_fallback(self, a_prev: float) -> float:
-        return self.mpc.fallback(a_prev)
 
     # -------------------------------------------------------------- estimation
     def beta(self, mv: int) -> float:
@@ -113,17 +105,10 @@ class SEMPCPolicy(BasePlanner):
     # -------------------------------------------------------------- decision
     def decide(self, o: Observed) -> tuple[np.ndarray, dict[str, Any]]:
         N = self.mpc.horizon
-        opp, leader = queue_neighbours(self.queue, o)
-        lead = self._mv_state(o, leader)
-        lead_pred = constant_speed(lead[0], lead[1], N) if lead else (None, None)
-        mv = self._mv_state(o, opp)
+        opp, mv, lead_pred, roll = self._interaction(o)
         if mv is None:
             self._pred = None
-            res = self.mpc.solve(o.s, o.v, o.a, self.v_des, "merge", None, None, *lead_pred)
-            return plan_from(res, self.mpc.fallback(o.a), self.decision_every), {
-                "decision": "merge", "opponent": None, "mpc_ok": res.ok}
-        roll = simulate_joint(o.s, o.v, o.a, *mv, leader_s=lead[0] if lead else None,
-                              leader_v=lead[1] if lead else None, v_des=self.v_des, steps=N)
+            return self._merge_without_opponent(o, lead_pred)
         beta = self.beta(opp)
         C_mv, C_av_sim = roll.c_mv(beta), roll.c_av()
         results, costs, replies = [], [], []

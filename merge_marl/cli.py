@@ -226,30 +226,17 @@ def render_episode(scenario: str, policy: str, seed: int, out: Path, every: int 
     import numpy as np
     from PIL import Image
 
-    from merge_marl.merge_env import parallel_env
-    from merge_marl.policy import get_factory
+    from merge_marl.episode import run_episode
 
-    env = parallel_env(scenario, render_mode="rgb_array", **overrides)
-    obs, _ = env.reset(seed=seed)
-    agents = list(env.agents)
-    av_factory, mv_factory = get_factory(policy), get_factory(mv_policy)
-    av = av_factory()
-    mvs = {a: mv_factory(headway=float(h))
-           for a, h in zip(agents[1:], env.instance.headway, strict=True)}
-    av.reset("av_0", seed)
-    for a, p in mvs.items():
-        p.reset(a, seed)
-    frames = [env.render()]
-    step = 0
-    while env.agents:
-        actions = {"av_0": av.act(obs["av_0"])}
-        env.set_av_decision(getattr(av, "last_decision", None) or {})
-        actions.update({a: p.act(obs[a]) for a, p in mvs.items()})
-        obs, *_ = env.step(actions)
-        step += 1
-        if step % every == 0 or not env.agents:
+    frames: list[np.ndarray] = []
+
+    def keep(env: Any) -> None:
+        step = int(env.world.step_count[0])
+        if step % every == 0 or not env.agents:  # every k-th frame, the first and the last
             frames.append(env.render())
-    env.close()
+
+    run_episode(scenario, policy, seed, mv_policy=mv_policy, render_mode="rgb_array",
+                on_step=keep, **overrides)
     images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
     if out.suffix.lower() == ".gif":
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -53,7 +53,8 @@ def _mv_factory(mv_policy: str | Callable[..., Policy],
 
 def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, seed: int | None,
                 mv_policy: str | Callable[..., Policy] = "idm", av_kwargs: dict | None = None,
-                mv_kwargs: dict | None = None, **overrides: Any) -> Episode:
+                mv_kwargs: dict | None = None,
+                on_step: Callable[[Any], None] | None = None, **overrides: Any) -> Episode:
     """Run one episode of ``scenario`` and return its trajectory and metrics.
 
     ``av_policy``: a registered name or a policy class (built with ``av_kwargs``), or an
@@ -61,7 +62,8 @@ def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, see
     ``mv_policy``: a registered name or a factory, called once per MV as
     ``factory(headway=T_i, **mv_kwargs)``. ``seed`` seeds the env's reset and every policy's
     reset. ``overrides`` go to :func:`merge_marl.parallel_env` (scenario fields such as
-    ``duration_s``, or ``max_cycles``).
+    ``duration_s``, or ``max_cycles``, or ``render_mode``). ``on_step(env)``, when given, is
+    called after the reset and after every step (e.g. to collect rendered frames).
     """
     av_kwargs = dict(av_kwargs or {})
     mv_kwargs = dict(mv_kwargs or {})
@@ -84,6 +86,8 @@ def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, see
     for agent, policy in mvs.items():
         policy.reset(agent, seed)
 
+    if on_step is not None:
+        on_step(env)
     has_decision = hasattr(av, "last_decision")
     recorder = Recorder(agents, env.horizon, world=env.world)
     record = recorder.record_step
@@ -99,6 +103,8 @@ def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, see
         actions["av_0"] = av_action
         obs, _, _, _, _ = env.step(actions)
         record(env.world, decision, elapsed)
+        if on_step is not None:
+            on_step(env)
 
     # the style each MV actually drives with (an ``omega`` override in mv_kwargs included)
     omega = [float(getattr(p, "omega", w)) for p, w in zip(mvs.values(), inst.omega, strict=True)]

@@ -70,10 +70,9 @@ class IDMParams:
 assert [MV_INDEX[f] for f in ("s", "v", "leader_present", "leader_s", "leader_v", "av_s", "av_v",
                               "av_a", "av_signal")] == [0, 1, 3, 4, 5, 11, 12, 13, 15]
 
-# Indices of the parameter vector handed to the compiled kernels (constants travel as arguments:
-# Numba's disk cache would not notice a changed constant imported from another module).
-_P_FIELDS = ("s0", "a_max", "b", "delta", "v0", "boost", "min_gap", "coolness", "length",
-             "v_min", "T_game", "t_min", "a_min", "a_lim")
+# The parameter vector handed to the compiled kernels (constants travel as arguments: Numba's
+# disk cache would not notice a changed constant imported from another module):
+# s0, a_max, b, delta, v0, boost, min_gap, coolness, length, v_min, T_game, t_min, a_min, a_lim
 
 
 @functools.lru_cache(maxsize=64)

@@ -255,7 +255,7 @@ class MergeParallelEnv(ParallelEnv):
 
     def set_av_decision(self, decision: dict) -> None:
         """Tell the renderer what the AV's policy decided (its ``last_decision``)."""
-        self.av_decision = dict(decision or {})
+        self.av_decision = decision or {}  # read only by the renderer: no copy per step
 
     def render(self):
         if self.render_mode is None:

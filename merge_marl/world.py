@@ -129,18 +129,6 @@ class World:
         """Recompute ``leader``/``follower`` (main-lane order by ``s``, ties by index)."""
         _kernels.neighbours(self.s, self.active, self.merged, self.leader, self.follower)
 
-    def _rows(self) -> np.ndarray:
-        """``(B, 1)`` row indices for fancy indexing (cached; B never changes)."""
-        rows = self.__dict__.get("_rows_cache")
-        if rows is None or rows.shape[0] != self.s.shape[0]:
-            rows = np.arange(self.s.shape[0])[:, None]
-            self.__dict__["_rows_cache"] = rows
-        return rows
-
-    def take(self, values: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        """``values[b, idx[b, k]]`` for ``(B, N)`` values and ``(B, K)`` indices (>= 0)."""
-        return values[self._rows(), idx]
-
     def done(self) -> np.ndarray:
         """``(B,)`` bool: the episode terminated (collision or merge failure)."""
         return self.collided | self.merge_failed
@@ -163,8 +151,3 @@ class World:
                       self.conv_length, self.merged, self.collided, self.merge_failed,
                       self.merge_step, self.leader, self.follower, self.crashed, accel,
                       lateral_speed)
-
-    def gaps_to_leader(self) -> np.ndarray:
-        """``(B, N)`` bumper-to-bumper gap (m) to the main-lane leader; ``inf`` without one."""
-        lead_s = self.take(self.s, np.maximum(self.leader, 0))
-        return np.where(self.leader >= 0, lead_s - self.s - road.VEHICLE_LENGTH, np.inf)

@@ -125,7 +125,6 @@ class EGTPolicy:
         self._game: dict = {"p_star": None, "q_star": None, "ess": "none"}
         self._last_accel = 0.0
         self._solver_failures = 0
-        self._lateral = 0.0
         self._plan_u: np.ndarray | None = None
         self._plan_step, self._plan_lateral = 0, 0.0
         self.last_decision = {}
@@ -381,7 +380,6 @@ class EGTPolicy:
             lateral = 0.0  # hold the lateral offset until the gap is safe again
         else:
             lateral = -road.VY_MAX if o.y > 0 else 0.0
-        self._mpc_status = res.status
         self._plan_u = np.clip(res.u, road.A_MIN, road.A_MAX) if res.ok else None
         self._plan_step, self._plan_lateral = self._step, lateral
         return accel, lateral
