@@ -247,6 +247,9 @@ def test_style_consistent_gaps_walk_rearward_and_forward():
     # last; forward, mv_3 (0.4) may have let the AV in, mv_4 (0.9) not
     assert metrics.style_consistent_gaps(_table_ii([0.9, 0.9, 0.5, 0.4, 0.9])) == [
         "mv_3", "mv_2", ""]
+    # the literal rearward walk alone drops the gap ahead
+    assert metrics.style_consistent_gaps(_table_ii([0.9, 0.9, 0.5, 0.4, 0.9]), ahead=False) == [
+        "mv_2", ""]
     # every MV aggressive: only last is right
     assert metrics.style_consistent_gaps(_table_ii([0.9] * 5)) == [""]
 

@@ -221,7 +221,7 @@ def first_opponent(traj: Trajectory) -> str:
     return traj.agents[min(later, key=lambda i: t[i])] if later else ""
 
 
-def style_consistent_gaps(traj: Trajectory) -> list[str]:
+def style_consistent_gaps(traj: Trajectory, ahead: bool = True) -> list[str]:
     """The merge outcomes (``merged_ahead_of`` values) the MVs' true styles make right.
 
     Walking rearward (by initial position) from :func:`first_opponent`: an MV with ``omega <
@@ -229,7 +229,9 @@ def style_consistent_gaps(traj: Trajectory) -> list[str]:
     goes on, one above ``AGGRESSIVE`` is passed; ``""`` (merging last) is right when the walk
     passes every MV. Forward of the first opponent the same rule reads: the AV may end up
     ahead of an MV that was ahead of it only if that MV, and every MV from the first opponent
-    up to it, is not aggressive (``omega <= AGGRESSIVE``: only such a driver lets a car in)."""
+    up to it, is not aggressive (``omega <= AGGRESSIVE``: only such a driver lets a car in).
+    ``ahead=False`` is the literal rearward walk alone (no gap ahead of the first opponent is
+    right), the stricter reading reported beside it by ``benchmarks/egt_case_study.py``."""
     first = first_opponent(traj)
     if not first:
         return [""]
@@ -240,7 +242,7 @@ def style_consistent_gaps(traj: Trajectory) -> list[str]:
     rearward = sorted((i for i in mvs if s0[i] <= s0[start]), key=lambda i: -s0[i])
     forward = sorted((i for i in mvs if s0[i] > s0[start]), key=lambda i: s0[i])
     right = []
-    if truth.get(first, float("nan")) <= AGGRESSIVE:
+    if ahead and truth.get(first, float("nan")) <= AGGRESSIVE:
         for i in forward:  # nearest first: each may be passed only if all before it may
             if not truth.get(traj.agents[i], float("nan")) <= AGGRESSIVE:
                 break
