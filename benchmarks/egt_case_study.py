@@ -23,7 +23,8 @@ EXPECTED = {"S1": "mv_1", "S2": "mv_2", "S3": ""}
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seeds", nargs=2, type=int, default=(5000, 5060),
-                        metavar=("FIRST", "END"), help="seed range [FIRST, END) (default 5000 5060)")
+                        metavar=("FIRST", "END"),
+                        help="seed range [FIRST, END) (default 5000 5060)")
     args = parser.parse_args()
     seeds = range(*args.seeds)
     print("| scenario | style agreement | rearward walk only | fixed gap | collisions | outcomes |")
