@@ -30,6 +30,11 @@ from merge_marl.planning.priority import Observed, PriorityQueue, unpack_av_obs
 from merge_marl.sim import road
 from merge_marl.sim.idm import IDMParams, idm_acceleration
 
+#: Acceleration (m/s^2) of the AV's projected arrival in the baselines' queue
+#: (:func:`merge_marl.planning.priority.reachable_arrival`): a comfortable value, well inside
+#: the MPC's 2.5 m/s^2 bound.
+QUEUE_ACCEL: float = 1.0
+
 
 def lateral_gap_ok(o: Observed, s0: float = 2.0, t_ahead: float = 0.5,
                    t_behind: float = 0.8) -> bool:
@@ -66,14 +71,15 @@ class BasePlanner:
     role = "av"
     description = ""
 
-    def __init__(self, decision_every: int = 5, v_des: float = 12.0) -> None:
+    def __init__(self, decision_every: int = 5, v_des: float = 12.0,
+                 queue_accel: float | None = QUEUE_ACCEL) -> None:
         if not isinstance(decision_every, int) or decision_every < 1:
             raise ValueError(f"decision_every must be a positive integer, got {decision_every!r}")
         if not (math.isfinite(v_des) and v_des > 0):
             raise ValueError(f"v_des must be a positive finite speed, got {v_des!r}")
         self.decision_every = decision_every
         self.v_des = float(v_des)
-        self.queue = PriorityQueue()
+        self.queue = PriorityQueue(av_accel=queue_accel, v_des=self.v_des if queue_accel else None)
         self.last_decision: dict[str, Any] = {}
         self._failures = 0
         self._plan: np.ndarray = np.zeros(0)

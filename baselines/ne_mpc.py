@@ -37,7 +37,7 @@ import numpy as np
 from merge_marl.baselines.base import MPCPlanner, plan_from
 from merge_marl.planning.equilibria import nash_decision
 from merge_marl.planning.mpc import comfortable_braking
-from merge_marl.planning.priority import Observed, arrival_times
+from merge_marl.planning.priority import Observed
 
 
 class NEMPCPolicy(MPCPlanner):
@@ -79,7 +79,7 @@ class NEMPCPolicy(MPCPlanner):
                                  roll.mv_v[i, j], *lead_pred)
         if branch == "yield":
             self.queue.yield_to(opp)
-        t_av, _ = arrival_times(o)
+        t_av, _ = self.queue.arrivals(o)
         return plan_from(res, comfortable_braking(o.a), self.decision_every), {
             "decision": branch, "opponent": f"mv_{opp}", "equilibrium": eq["kind"],
             "cell": str(eq["cell"]) if eq["cell"] is not None else "none",

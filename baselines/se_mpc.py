@@ -40,6 +40,10 @@ from merge_marl.planning.mpc import comfortable_braking, constant_acceleration_p
 from merge_marl.planning.priority import Observed
 
 
+#: Relative tolerance under which the two branches' QP costs count as equal (ties go to Merge).
+TIE_TOL: float = 1e-6
+
+
 class SEMPCPolicy(MPCPlanner):
     """SE-MPC baseline: AV-led Stackelberg game on QP costs, MV aggressiveness estimated online.
 
@@ -120,7 +124,13 @@ class SEMPCPolicy(MPCPlanner):
             results.append(res)
             costs.append(res.cost)
             replies.append(j)
-        i = int(np.argmin(costs)) if np.isfinite(min(costs)) else 0
+        # Yield only when strictly cheaper: equal costs mean neither branch's constraint binds
+        # within the horizon (the MV is still far), and a yield would give up the AV's queue
+        # slot for good, a cost the 3 s QP cannot see. Both infeasible: the yield fallback.
+        if not np.isfinite(min(costs)):
+            i = 0
+        else:
+            i = 0 if costs[0] < costs[1] - TIE_TOL * max(1.0, abs(costs[1])) else 1
         branch = ("yield", "merge")[i]
         if branch == "yield":
             self.queue.yield_to(opp)

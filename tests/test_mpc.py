@@ -15,6 +15,7 @@ from merge_marl.planning.mpc import (
     U_MIN,
     LongitudinalMPC,
     constant_acceleration_prediction,
+    jerk_feasible_range,
     rollout,
 )
 from merge_marl.sim import road
@@ -111,20 +112,78 @@ def test_yield_hold_line_and_leader(mpc):
     assert r.u[0] < 0
 
 
-def test_infeasible_gap_returns_fallback_and_counts():
+def test_unreachable_gap_is_a_rejected_branch_not_a_solver_failure():
     m = LongitudinalMPC()
     # the MV is 20 m ahead and in the conflict zone now: "merge" cannot open a gap in 0.1 s
     opp = constant_acceleration_prediction(-5.0, 10.0, 0.0, m.horizon)
     r = m.solve(-25.0, 10.0, 0.5, 12.0, "merge", *opp)
-    assert not r.ok and r.status == "infeasible"
-    assert m.solver_failures == 1
+    assert not r.ok and r.status == "gap_infeasible" and r.max_slack > m.eps_max
+    assert m.branch_rejections == 1 and m.solver_failures == 0
     assert math.isinf(r.cost) and np.all(np.isnan(r.u))
     # comfortable braking, reached within the jerk limit from +0.5 m/s^2
     assert r.accel == pytest.approx(0.5 - J_MAX * road.TS)
     assert m.fallback(-1.9) == pytest.approx(FALLBACK_DECEL)
     # the same instance keeps working afterwards
     assert m.solve(-25.0, 10.0, 0.5, 12.0, "yield", *opp).ok
-    assert m.solver_failures == 1
+    assert m.branch_rejections == 1 and m.solver_failures == 0
+
+
+def test_solver_failure_returns_the_fallback_and_counts():
+    # one interior-point iteration cannot reach optimality: a real non-optimal status
+    m = LongitudinalMPC(solver_options={"max_iter": 1})
+    opp = constant_acceleration_prediction(-40.0, 10.0, 0.0, m.horizon)
+    r = m.solve(-10.0, 10.0, 0.5, 12.0, "merge", *opp)
+    assert not r.ok and r.status not in ("optimal", "gap_infeasible")
+    assert m.solver_failures == 1 and m.branch_rejections == 0
+    assert math.isinf(r.cost) and r.accel == pytest.approx(0.5 - J_MAX * road.TS)
+
+
+# Each case below was infeasible (a solver failure, the fallback) before the cause was fixed.
+def test_braking_at_the_bound_near_standstill_is_feasible(mpc):
+    # -4 m/s^2 at 0.1 m/s: the jerk limit cannot ramp the braking off before v < 0 (the
+    # simulator floors v at 0); the last acceleration is clipped into jerk_feasible_range
+    lo, hi = jerk_feasible_range(0.1, 20.0, 30)
+    assert -4.0 < lo < -0.3 and hi >= U_MAX
+    r = mpc.solve(-20.0, 0.1, -4.0, 12.0, "merge")
+    assert r.ok, r.status
+    assert r.u[0] >= lo - J_MAX * road.TS - TOL and np.all(r.v >= -TOL)
+
+
+def test_full_throttle_at_the_speed_cap_is_feasible(mpc):
+    r = mpc.solve(-60.0, 20.0, 2.5, 25.0, "merge")
+    assert r.ok, r.status
+    assert np.all(r.v <= 20.0 + TOL)
+
+
+def test_jerk_feasible_range_is_exact():
+    # ramping off from lo at the jerk limit touches v = 0 and never goes below (hand check
+    # of the closed form against the forward recursion)
+    v0, ts = 0.3, road.TS
+    lo, _ = jerk_feasible_range(v0, 20.0, 30)
+    for a, ok in ((lo, True), (lo - 1e-3, False)):
+        u = np.minimum(a + J_MAX * ts * np.arange(1, 31), 0.0)
+        assert (np.min(v0 + ts * np.cumsum(u)) >= -1e-12) == ok
+
+
+def test_waiting_at_the_merge_point_for_a_leader_is_feasible(mpc):
+    # stopped 0.66 m before the merge point, the leader crossing it: hold until the leader is a
+    # gap past the merge point, then follow (the gap row at the crossing asked for -7 m)
+    lead = constant_acceleration_prediction(-18.0, 7.0, 0.0, mpc.horizon)
+    r = mpc.solve(-0.66, 0.0, 0.0, 12.0, "merge", leader_s=lead[0], leader_v=lead[1])
+    assert r.ok and r.max_slack < 0.05  # the quadratic penalty's trade-off, not a blocked row
+    past = lead[0][1:] >= GAP0
+    assert np.all(r.p[1:][~past] <= r.max_slack + TOL)
+    assert np.all(lead[0][1:][past] - r.p[1:][past] >= GAP0 + r.v[1:][past] - r.max_slack - TOL)
+
+
+def test_yield_too_late_to_stop_is_rejected_not_failed():
+    # 1 m before the merge point at 11 m/s, the MV 38 m upstream: the AV cannot stop at the
+    # line (the hold line needs ~15 m): a rejected branch, the planner takes the other one
+    m = LongitudinalMPC()
+    opp = constant_acceleration_prediction(-38.6, 10.4, 0.0, m.horizon)
+    r = m.solve(-1.06, 10.97, 0.9, 12.0, "yield", *opp)
+    assert r.status == "gap_infeasible" and m.solver_failures == 0
+    assert m.solve(-1.06, 10.97, 0.9, 12.0, "merge", *opp).ok
 
 
 def test_unconstrained_optimum_is_cruise(mpc):
@@ -156,7 +215,7 @@ def test_optimal_value_matches_scipy():
         u, eps, p, vv = parts(x)
         du = np.diff(np.concatenate(([a_prev], u)))
         return np.concatenate([u - U_MIN, U_MAX - u, J_MAX * ts - du, J_MAX * ts + du, vv,
-                               m.v_max - vv, eps, m.eps_max - eps,
+                               m.v_max - vv, eps,
                                lead[0][1:] - p - GAP0 - th * vv + eps])
 
     res = minimize(cost, np.zeros(16), constraints=[{"type": "ineq", "fun": ineq}],

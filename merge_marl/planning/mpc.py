@@ -10,9 +10,14 @@ Model (identical to :class:`merge_marl.sim.world.World`, forward Euler, ``Ts = 0
     p_{k+1} = p_k + v_k Ts,   v_{k+1} = v_k + u_k Ts,   k = 0..N-1,  (p_0, v_0) = the AV now
 
 Hard constraints: ``0 <= v_k <= v_cap``, ``U_MIN <= u_k <= U_MAX`` (-4, 2.5 m/s^2),
-``|u_k - u_{k-1}| <= J_MAX * Ts`` (``J_MAX = 3`` m/s^3; ``u_{-1}`` the last applied acceleration,
-clipped into the input bounds), ``0 <= eps_k <= eps_max``. ``v_cap = max(v_max, v_0)`` so an AV
-that starts above ``v_max`` is not declared infeasible for it.
+``|u_k - u_{k-1}| <= J_MAX * Ts`` (``J_MAX = 3`` m/s^3), ``eps_k >= 0``. ``v_cap = max(v_max,
+v_0)`` so an AV that starts above ``v_max`` is not declared infeasible for it. ``u_{-1}`` is the
+last applied acceleration clipped into the input bounds and into :func:`jerk_feasible_range`:
+the accelerations from which the jerk limit can still keep ``0 <= v <= v_cap`` (an AV braking
+at -4 m/s^2 at 0.2 m/s cannot ramp its braking off before its speed would go negative; the
+simulator floors the speed at 0 and records the acceleration it really had, so the clip only
+removes an infeasibility the real vehicle does not have). With these, the hard constraints
+always have a solution (ramp ``u`` to 0 at the jerk limit and hold it), and so has the QP.
 
 Soft constraints (rows ``k = 1..N``, slack ``eps_k``, the same slack for every row of step k),
 written generically as ``a_k p_k + b_k v_k + eps_k >= c_k`` with ``a, b, c`` parameters filled in
@@ -22,9 +27,10 @@ NumPy (this keeps the problem DPP: a parameter only ever multiplies a variable):
     Yield: "follow" the opponent (below)
     Leader (both branches, when given): "follow" the leader
 
-    follow x^ (AV upstream, s < 0):   p_k <= 0                 while x^_k < 0 (not yet past the
-                                                               merge point)
-                                      x^_k - p_k >= L + s0 + T_h v_k   once x^_k >= 0
+    follow x^ (AV upstream, s < 0):   p_k <= 0                 while x^_k < L + s0 + T_h v
+                                                               (not yet a gap past the merge
+                                                               point)
+                                      x^_k - p_k >= L + s0 + T_h v_k   from then on
     follow x^ (AV in the convergence area, s >= 0): the gap row where x^ is ahead of the AV's
         constant-speed position by at least the gap (``x^_k >= p^cs_k + L + s0 + T_h v``)
 
@@ -39,13 +45,21 @@ constant-speed position ``p^cs_k = s + v k Ts``; the lateral move itself is gate
 Cost: ``sum_k w_v (v_k - v_ref)^2 + w_u u_k^2 + w_j (u_k - u_{k-1})^2 + rho eps_k^2`` with
 ``w_v = 1, w_u = 1, w_j = 5, rho = 1e4`` (the starting weights of docs/spec.md section 8).
 
-Failure and fallback: the slack is bounded (``eps_max = 2`` m), so a gap that cannot be reached
-makes the QP *infeasible*, and Clarabel says so. On any status other than optimal (infeasible,
-solver error, inaccurate) or a NaN in the solution, :meth:`solve` returns ``ok=False``,
-``cost=inf`` and the **fallback acceleration**: comfortable braking at ``FALLBACK_DECEL``
-(-2 m/s^2), reached from the last applied acceleration within the jerk limit
-(``clip(-2, u_prev - J_MAX Ts, u_prev + J_MAX Ts)``); ``solver_failures`` counts these. It never
-raises for a solver problem (only for malformed input, with a ValueError naming it).
+The hold line switches to the gap row only once the followed vehicle is a whole gap past the
+merge point (``v`` the AV's current speed): switching at ``x^_k = 0`` asked an AV waiting just
+before the merge point to be a gap *behind* a vehicle that was level with it, beside it in the
+other lane, which no plan can do (a stopped AV at -0.7 m and a leader crossing the merge point:
+infeasible every decision).
+
+Rejected branch and fallback: the slack is unbounded in the QP, so the QP is always feasible,
+and a plan whose largest slack exceeds ``eps_max`` (2 m) is *rejected*: the branch's gap cannot
+be reached (``ok=False``, ``status="gap_infeasible"``, counted in ``branch_rejections``, a
+planning outcome). A *solver failure* is any other non-optimal status (solver error,
+inaccurate, infeasible: none is expected, each is a defect) or a NaN in the solution, counted
+in ``solver_failures``. Both return ``cost=inf`` and the **fallback acceleration**: comfortable
+braking at ``FALLBACK_DECEL`` (-2 m/s^2), reached from the last applied acceleration within the
+jerk limit (``clip(-2, u_prev - J_MAX Ts, u_prev + J_MAX Ts)``). It never raises for a solver
+problem (only for malformed input, with a ValueError naming it).
 
 ``cvxpy`` is imported inside ``__init__`` so importing this module stays cheap.
 """
@@ -53,6 +67,7 @@ raises for a solver problem (only for malformed input, with a ValueError naming 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,6 +78,7 @@ U_MIN: float = -4.0
 U_MAX: float = 2.5
 J_MAX: float = 3.0
 FALLBACK_DECEL: float = -2.0
+SLACK_TOL: float = 1e-6  # m: solver tolerance on the slack bound
 BRANCHES = ("merge", "yield")
 _OPTIMAL = ("optimal",)
 
@@ -90,13 +106,16 @@ class LongitudinalMPC:
     ``horizon`` N steps of ``road.TS``; ``v_max`` (m/s); weights ``w_v, w_u, w_j, rho``; gap
     terms ``s0`` (m), ``time_headway`` (s); ``zone`` (m before the merge point where the conflict
     zone starts); ``eps_max`` (m, bound on the slack); ``u_min``, ``u_max`` (m/s^2, the input
-    bounds, default :data:`U_MIN`, :data:`U_MAX`). See the module docstring.
+    bounds, default :data:`U_MIN`, :data:`U_MAX`); ``solver_options``: Clarabel settings passed
+    to every solve (e.g. ``{"max_iter": 1}`` in the tests of the failure path). See the module
+    docstring.
     """
 
     def __init__(self, horizon: int = 30, *, v_max: float = 20.0, w_v: float = 1.0,
                  w_u: float = 1.0, w_j: float = 5.0, rho: float = 1.0e4, s0: float = 2.0,
                  time_headway: float = 1.0, zone: float = 10.0, eps_max: float = 2.0,
-                 u_min: float = U_MIN, u_max: float = U_MAX) -> None:
+                 u_min: float = U_MIN, u_max: float = U_MAX,
+                 solver_options: dict | None = None) -> None:
         import cvxpy as cp
 
         if not isinstance(horizon, int) or horizon < 2:
@@ -112,7 +131,9 @@ class LongitudinalMPC:
         if not (math.isfinite(u_min) and math.isfinite(u_max) and u_min < 0 < u_max):
             raise ValueError(f"need u_min < 0 < u_max (m/s^2), got {u_min!r}, {u_max!r}")
         self.u_min, self.u_max = float(u_min), float(u_max)
+        self.solver_options = dict(solver_options or {})
         self.solver_failures = 0
+        self.branch_rejections = 0
         self.problems_built = 0
         ts = road.TS
 
@@ -137,7 +158,7 @@ class LongitudinalMPC:
             p[1:] == p[:-1] + ts * v[:-1], v[1:] == v[:-1] + ts * u[1:],
             v >= 0, v <= self._v_cap,
             u >= self.u_min, u <= self.u_max, du <= J_MAX * ts, du >= -J_MAX * ts,
-            eps >= 0, eps <= eps_max,
+            eps >= 0,
         ]
         for r in range(3):
             cons.append(cp.multiply(self._a[r], p) + cp.multiply(self._b[r], v) + eps
@@ -199,8 +220,8 @@ class LongitudinalMPC:
             # stay behind ps: upstream, hold at the merge point until it has passed it, then
             # keep the gap; in the convergence area, keep the gap where it is ahead of p_cs
             if s < 0.0:
-                on = ps >= 0.0
-                a[1] = np.minimum(a[1], -(ps < 0.0).astype(float))   # p_k <= 0
+                on = ps >= gap0 + th * max(v, 0.0)
+                a[1] = np.minimum(a[1], -(~on).astype(float))   # p_k <= 0
             else:
                 on = ps >= p_cs + gap0 + th * max(v, 0.0)
             on = on.astype(float)
@@ -240,7 +261,8 @@ class LongitudinalMPC:
         v0 = max(float(v), 0.0)
         self._p0.value = float(s)
         self._v0.value = v0
-        self._u_prev.value = float(np.clip(a_prev, self.u_min, self.u_max))
+        lo, hi = jerk_feasible_range(v0, max(self.v_max, v0), self.horizon)
+        self._u_prev.value = float(np.clip(a_prev, max(self.u_min, lo), min(self.u_max, hi)))
         up = self._u_prev.value
         self._q_v.value = np.full(self.horizon, -2.0 * self._w_v * float(v_ref))
         self._q_u0.value = -2.0 * self._w_j * up
@@ -248,7 +270,9 @@ class LongitudinalMPC:
         self._v_cap.value = max(self.v_max, v0)
         self._a.value, self._b.value, self._c.value = a, b, c
         try:
-            self.problem.solve(solver=self._cp.CLARABEL)
+            with warnings.catch_warnings():  # a non-optimal status is handled below
+                warnings.simplefilter("ignore", UserWarning)
+                self.problem.solve(solver=self._cp.CLARABEL, **self.solver_options)
             status = str(self.problem.status)
         except self._cp.error.SolverError as exc:  # numerical trouble inside Clarabel
             status = f"error: {exc}"
@@ -263,8 +287,14 @@ class LongitudinalMPC:
                 du = np.diff(np.concatenate(([self._u_prev.value], u)))
                 cost = (self._w_v * np.sum((vv[1:] - v_ref) ** 2) + self._w_u * np.sum(u * u)
                         + self._w_j * np.sum(du * du) + self._rho * np.sum(eps * eps))
-                return MPCResult(True, float(u[0]), np.array(u), p, vv, float(cost), status,
-                                 float(np.max(eps)))
+                max_slack = float(np.max(eps))
+                if max_slack <= self.eps_max + SLACK_TOL:
+                    return MPCResult(True, float(u[0]), np.array(u), p, vv, float(cost), status,
+                                     max_slack)
+                self.branch_rejections += 1
+                nan = np.full(self.horizon + 1, np.nan)
+                return MPCResult(False, self.fallback(a_prev), nan[:-1].copy(), nan, nan.copy(),
+                                 math.inf, "gap_infeasible", max_slack)
             status = "nan"
         self.solver_failures += 1
         nan = np.full(self.horizon + 1, np.nan)
@@ -279,6 +309,20 @@ def comfortable_braking(a_prev: float) -> float:
     a_prev = float(np.clip(a_prev, U_MIN, U_MAX)) if math.isfinite(a_prev) else 0.0
     step = J_MAX * road.TS
     return float(np.clip(FALLBACK_DECEL, a_prev - step, a_prev + step))
+
+
+def jerk_feasible_range(v0: float, v_cap: float, horizon: int) -> tuple[float, float]:
+    """``(lo, hi)`` (m/s^2): the last accelerations from which the jerk limit can still keep
+    ``0 <= v_k <= v_cap`` over ``horizon`` steps (``v0`` m/s now, ``0 <= v0 <= v_cap``).
+
+    Ramping ``u`` off at the jerk limit from ``a``, ``u_i = a + J_MAX Ts (i + 1)``, gives
+    ``v_{k+1} = v0 + Ts [(k + 1) a + J_MAX Ts (k + 1)(k + 2) / 2]``; ``v_{k+1} >= 0`` for every
+    ``k`` iff ``a >= max_k [-v0 / (Ts (k + 1)) - J_MAX Ts (k + 2) / 2] = lo``, and by symmetry
+    ``hi = min_k [(v_cap - v0) / (Ts (k + 1)) + J_MAX Ts (k + 2) / 2]``."""
+    ts = road.TS
+    k1 = np.arange(1, horizon + 1, dtype=float)
+    ramp = J_MAX * ts * (k1 + 1.0) / 2.0
+    return float(np.max(-v0 / (ts * k1) - ramp)), float(np.min((v_cap - v0) / (ts * k1) + ramp))
 
 
 def rollout(s: float, v: float, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

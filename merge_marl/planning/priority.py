@@ -6,10 +6,18 @@ AV is upstream of it, the AV's own position once it is in the convergence area; 
 immediately behind it in that order. Yielding to an MV moves the AV behind it for good: the MVs
 the AV has yielded to are ahead of it in the queue whatever their arrival times, and the next
 game is with the next MV. Everything comes from the AV's own observation.
+
+The AV's own arrival is projected at its current speed (Algorithm 1, EGT's queue) or, with
+``PriorityQueue(av_accel=a, v_des=v)``, at the earliest time it reaches the conflict point
+accelerating at ``a`` up to ``v_des`` (:func:`reachable_arrival`; the baselines' queue). The
+second keeps a slow or stopped AV from projecting itself behind every MV: at the current
+speed a stopped AV "arrives" never, so every MV counts as ahead of it and it waits for the whole
+platoon while gaps it could take pass by (docs/baselines.md).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,10 +53,31 @@ def unpack_av_obs(obs: np.ndarray) -> Observed:
                     ids=rows[:, 1].astype(int), mv_s=rows[:, 2], mv_v=rows[:, 3], mv_a=rows[:, 4])
 
 
-def arrival_times(o: Observed) -> tuple[float, np.ndarray]:
-    """Projected arrival times (s) at the conflict point: the AV's and each observed MV's."""
+def reachable_arrival(d: float, v: float, accel: float, v_des: float) -> float:
+    """Earliest arrival time (s) over ``d`` m from speed ``v`` (m/s), accelerating at ``accel``
+    (m/s^2) up to ``v_des`` (m/s) and then cruising; at the current speed when ``v >= v_des``
+    (no braking assumed). ``d <= 0`` (already there) gives 0."""
+    if d <= 0.0:
+        return 0.0
+    v = max(v, 0.0)
+    if v >= v_des:
+        return d / max(v, games.V_MIN)
+    t_up = (v_des - v) / accel
+    d_up = v * t_up + 0.5 * accel * t_up * t_up
+    if d <= d_up:
+        return (math.sqrt(v * v + 2.0 * accel * d) - v) / accel
+    return t_up + (d - d_up) / v_des
+
+
+def arrival_times(o: Observed, av_accel: float | None = None,
+                  v_des: float | None = None) -> tuple[float, np.ndarray]:
+    """Projected arrival times (s) at the conflict point: the AV's and each observed MV's, at
+    current speeds; with ``av_accel`` (m/s^2) and ``v_des`` (m/s) the AV's is
+    :func:`reachable_arrival`."""
     d_av, v_av, d_mv, v_mv = games.game_distances(o.s, o.v, o.mv_s, o.mv_v)
-    return float(d_av / v_av), d_mv / v_mv
+    if av_accel is None:
+        return float(d_av / v_av), d_mv / v_mv
+    return reachable_arrival(float(d_av), o.v, av_accel, v_des), d_mv / v_mv
 
 
 @dataclass
@@ -56,6 +85,19 @@ class PriorityQueue:
     """Algorithm 1's queue state across steps: the MVs the AV has yielded to."""
 
     yielded: set[int] = field(default_factory=set)
+    av_accel: float | None = None
+    v_des: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.av_accel is not None and not (
+                math.isfinite(self.av_accel) and self.av_accel > 0
+                and self.v_des is not None and math.isfinite(self.v_des) and self.v_des > 0):
+            raise ValueError("av_accel and v_des must be positive finite numbers (m/s^2, m/s), "
+                             f"got {self.av_accel!r}, {self.v_des!r}")
+
+    def arrivals(self, o: Observed) -> tuple[float, np.ndarray]:
+        """The AV's and the MVs' projected arrival times (s) under this queue's AV model."""
+        return arrival_times(o, self.av_accel, self.v_des)
 
     def reset(self) -> None:
         self.yielded.clear()
@@ -64,7 +106,7 @@ class PriorityQueue:
         """MV index of the AV's current opponent, or None (the AV leads the queue)."""
         if o.merged or len(o.ids) == 0:
             return None
-        t_av, t_mv = arrival_times(o)
+        t_av, t_mv = self.arrivals(o)
         not_yielded = np.array([i not in self.yielded for i in o.ids.tolist()], dtype=bool)
         candidates = (t_mv > t_av) & not_yielded
         if not candidates.any():
@@ -77,7 +119,7 @@ class PriorityQueue:
 
     def order(self, o: Observed) -> list[str]:
         """The queue as agent ids, first to arrive first (``av_0`` included)."""
-        t_av, t_mv = arrival_times(o)
+        t_av, t_mv = self.arrivals(o)
         keys = {f"mv_{i}": float(t) for i, t in zip(o.ids, t_mv, strict=True)}
         # yielded-to MVs rank ahead of the AV whatever their projected times
         ahead_t = [keys[f"mv_{i}"] for i in self.yielded if f"mv_{i}" in keys]
