@@ -39,7 +39,6 @@ from merge_marl.planning.equilibria import best_response
 from merge_marl.planning.mpc import comfortable_braking, constant_acceleration_prediction
 from merge_marl.planning.priority import Observed
 
-
 #: Relative tolerance under which the two branches' QP costs count as equal (ties go to Merge).
 TIE_TOL: float = 1e-6
 
