@@ -34,6 +34,9 @@ from merge_marl.sim.idm import IDMParams, idm_acceleration
 #: (:func:`merge_marl.planning.priority.reachable_arrival`): a comfortable value, well inside
 #: the MPC's 2.5 m/s^2 bound.
 QUEUE_ACCEL: float = 1.0
+#: Speed (m/s) below which a baseline AV in the convergence area may creep forward
+#: (:func:`merge_marl.planning.lane.end_of_lane_cap`).
+CREEP_SPEED: float = 1.0
 
 
 def lateral_gap_ok(o: Observed, s0: float = 2.0, t_ahead: float = 0.5,
@@ -70,6 +73,9 @@ class BasePlanner:
 
     role = "av"
     description = ""
+    #: Whether a yield moves the AV behind that MV in the queue for good (EGT's Algorithm 1).
+    #: The baselines play a static game each decision: no memory between decisions.
+    commit_yields = False
 
     def __init__(self, decision_every: int = 5, v_des: float = 12.0,
                  queue_accel: float | None = QUEUE_ACCEL) -> None:
@@ -134,7 +140,8 @@ class BasePlanner:
             comfortable_braking(o.a)
         self._k += 1
         if o.s >= 0.0:
-            accel = max(min(accel, end_of_lane_cap(o.v, o.conv_remaining, U_MIN)), U_MIN)
+            accel = max(min(accel, end_of_lane_cap(o.v, o.conv_remaining, U_MIN, CREEP_SPEED)),
+                        U_MIN)
         vy = 0.0
         if o.s >= 0.0:
             vy = road.VY_MAX if lateral_gap_ok(o) else (-road.VY_MAX if o.y > 0 else 0.0)
@@ -150,6 +157,12 @@ class BasePlanner:
         else:
             a = idm_acceleration(o.v, np.inf, 0.0, 1.0, p)
         return float(np.clip(a, U_MIN, U_MAX))
+
+    def _yielded(self, mv: int) -> None:
+        """The decision yielded to ``mv``: committed in the queue only when
+        ``commit_yields`` (Algorithm 1's "behind it for good")."""
+        if self.commit_yields:
+            self.queue.yield_to(mv)
 
     def _mv_state(self, o: Observed, mv: int | None) -> tuple[float, float, float] | None:
         if mv is None:

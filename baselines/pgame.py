@@ -141,7 +141,7 @@ class PGamePolicy(BasePlanner):
             point = float(conflict_point(o.s))
             first = bool(_arrival(s_av[i], point) <= _arrival(s_mv[j], point))
             if not first:
-                self.queue.yield_to(opp)
+                self._yielded(opp)
             decision = {"decision": "merge" if first else "yield", "opponent": f"mv_{opp}",
                         "potential": phi}
         if phi > 1000.0:

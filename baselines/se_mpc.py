@@ -132,7 +132,7 @@ class SEMPCPolicy(MPCPlanner):
             i = 0 if costs[0] < costs[1] - TIE_TOL * max(1.0, abs(costs[1])) else 1
         branch = ("yield", "merge")[i]
         if branch == "yield":
-            self.queue.yield_to(opp)
+            self._yielded(opp)
         # the estimator's two predictions for the AV action taken
         self._pred = (opp, roll.mv_a[i, 0], roll.mv_a[i, 1], 0)
         return plan_from(results[i], comfortable_braking(o.a), self.decision_every), {

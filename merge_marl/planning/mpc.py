@@ -1,9 +1,13 @@
 """The shared longitudinal MPC of the baselines (docs/spec.md section 8, "Shared pieces").
 
-One CVXPY problem per :class:`LongitudinalMPC` instance, built once in ``__init__`` from
-``cp.Parameter`` objects (DPP-compliant, checked), solved with Clarabel; each :meth:`solve` only
-re-binds parameter values. Both branches (Merge, Yield) share the problem: the branch changes
-the *values* of the soft-constraint coefficient parameters, never the problem's structure.
+One problem per :class:`LongitudinalMPC` instance, built once in ``__init__`` and solved with
+Clarabel; each :meth:`solve` only re-binds values. Both branches (Merge, Yield) share the
+problem: the branch changes the *values* of the soft-constraint coefficients, never the
+problem's structure. Two backends hold the same problem: ``backend="cvxpy"``, the readable
+reference below, one CVXPY problem of ``cp.Parameter`` objects (DPP-compliant, checked); and
+``backend="clarabel"`` (the default, the hot path), the same matrices handed to one persistent
+Clarabel solver (:mod:`merge_marl.planning.mpc_clarabel`), which skips CVXPY's parameter
+application; a test checks both give the same solution to 1e-6.
 
 Model (identical to :class:`merge_marl.sim.world.World`, forward Euler, ``Ts = 0.1`` s)::
 
@@ -61,7 +65,8 @@ braking at ``FALLBACK_DECEL`` (-2 m/s^2), reached from the last applied accelera
 jerk limit (``clip(-2, u_prev - J_MAX Ts, u_prev + J_MAX Ts)``). It never raises for a solver
 problem (only for malformed input, with a ValueError naming it).
 
-``cvxpy`` is imported inside ``__init__`` so importing this module stays cheap.
+``cvxpy`` and ``clarabel`` are imported inside ``__init__`` so importing this module stays
+cheap.
 """
 
 from __future__ import annotations
@@ -80,6 +85,7 @@ J_MAX: float = 3.0
 FALLBACK_DECEL: float = -2.0
 SLACK_TOL: float = 1e-6  # m: solver tolerance on the slack bound
 BRANCHES = ("merge", "yield")
+BACKENDS = ("clarabel", "cvxpy")
 _OPTIMAL = ("optimal",)
 
 
@@ -107,16 +113,15 @@ class LongitudinalMPC:
     terms ``s0`` (m), ``time_headway`` (s); ``zone`` (m before the merge point where the conflict
     zone starts); ``eps_max`` (m, bound on the slack); ``u_min``, ``u_max`` (m/s^2, the input
     bounds, default :data:`U_MIN`, :data:`U_MAX`); ``solver_options``: Clarabel settings passed
-    to every solve (e.g. ``{"max_iter": 1}`` in the tests of the failure path). See the module
-    docstring.
+    to every solve (e.g. ``{"max_iter": 1}`` in the tests of the failure path); ``backend``:
+    ``"clarabel"`` (direct, default) or ``"cvxpy"`` (the reference). See the module docstring.
     """
 
     def __init__(self, horizon: int = 30, *, v_max: float = 20.0, w_v: float = 1.0,
                  w_u: float = 1.0, w_j: float = 5.0, rho: float = 1.0e4, s0: float = 2.0,
                  time_headway: float = 1.0, zone: float = 10.0, eps_max: float = 2.0,
                  u_min: float = U_MIN, u_max: float = U_MAX,
-                 solver_options: dict | None = None) -> None:
-        import cvxpy as cp
+                 solver_options: dict | None = None, backend: str = "clarabel") -> None:
 
         if not isinstance(horizon, int) or horizon < 2:
             raise ValueError(f"horizon must be an integer >= 2, got {horizon!r}")
@@ -132,9 +137,27 @@ class LongitudinalMPC:
             raise ValueError(f"need u_min < 0 < u_max (m/s^2), got {u_min!r}, {u_max!r}")
         self.u_min, self.u_max = float(u_min), float(u_max)
         self.solver_options = dict(solver_options or {})
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown backend {backend!r}; valid: {list(BACKENDS)}")
+        self.backend = backend
         self.solver_failures = 0
         self.branch_rejections = 0
         self.problems_built = 0
+        self._w_v, self._w_u, self._w_j, self._rho = w_v, w_u, w_j, rho
+        if backend == "clarabel":
+            from merge_marl.planning.mpc_clarabel import ClarabelQP
+
+            self._qp = ClarabelQP(N, w_v=w_v, w_u=w_u, w_j=w_j, rho=rho, u_min=self.u_min,
+                                  u_max=self.u_max, du_max=J_MAX * road.TS,
+                                  solver_options=self.solver_options)
+            self.problems_built += 1
+        else:
+            self._build_cvxpy(N, w_v, w_u, w_j, rho)
+
+    def _build_cvxpy(self, N: int, w_v: float, w_u: float, w_j: float, rho: float) -> None:
+        """The reference formulation: one DPP CVXPY problem of parameters."""
+        import cvxpy as cp
+
         ts = road.TS
 
         # Variables are p_1..p_N, v_1..v_N, u_0..u_{N-1}, eps_1..eps_N (sparse; the initial
@@ -173,7 +196,6 @@ class LongitudinalMPC:
         self._q_v = cp.Parameter(N, name="q_v")     # -2 w_v v_ref
         self._q_u0 = cp.Parameter(name="q_u0")      # -2 w_j u_prev
         self._r = cp.Parameter(nonneg=True, name="r")  # N w_v v_ref^2 + w_j u_prev^2
-        self._w_v, self._w_u, self._w_j, self._rho = w_v, w_u, w_j, rho
         cost = (w_v * cp.sum_squares(v) + cp.quad_form(u, sp.csc_matrix(hess_u), assume_PSD=True)
                 + rho * cp.sum_squares(eps) + self._q_v @ v + self._q_u0 * u[0] + self._r)
         self.problem = cp.Problem(cp.Minimize(cost), cons)
@@ -259,32 +281,20 @@ class LongitudinalMPC:
                 raise ValueError(f"{name} must be finite, got {val!r}")
         a, b, c = self.soft_rows(s, v, branch, opp_s, opp_v, leader_s, leader_v)
         v0 = max(float(v), 0.0)
-        self._p0.value = float(s)
-        self._v0.value = v0
-        lo, hi = jerk_feasible_range(v0, max(self.v_max, v0), self.horizon)
-        self._u_prev.value = float(np.clip(a_prev, max(self.u_min, lo), min(self.u_max, hi)))
-        up = self._u_prev.value
-        self._q_v.value = np.full(self.horizon, -2.0 * self._w_v * float(v_ref))
-        self._q_u0.value = -2.0 * self._w_j * up
-        self._r.value = self.horizon * self._w_v * float(v_ref) ** 2 + self._w_j * up * up
-        self._v_cap.value = max(self.v_max, v0)
-        self._a.value, self._b.value, self._c.value = a, b, c
-        try:
-            with warnings.catch_warnings():  # a non-optimal status is handled below
-                warnings.simplefilter("ignore", UserWarning)
-                self.problem.solve(solver=self._cp.CLARABEL, **self.solver_options)
-            status = str(self.problem.status)
-        except self._cp.error.SolverError as exc:  # numerical trouble inside Clarabel
-            status = f"error: {exc}"
+        v_cap = max(self.v_max, v0)
+        lo, hi = jerk_feasible_range(v0, v_cap, self.horizon)
+        up = float(np.clip(a_prev, max(self.u_min, lo), min(self.u_max, hi)))
+        if self.backend == "clarabel":
+            status, u, eps = self._qp.solve(float(s), v0, up, v_cap, float(v_ref), a, b, c)
+        else:
+            status, u, eps = self._solve_cvxpy(float(s), v0, up, v_cap, float(v_ref), a, b, c)
         if status in _OPTIMAL:
-            u, cost = self._u.value, self.problem.value
-            if (u is not None and np.all(np.isfinite(u)) and cost is not None
-                    and math.isfinite(cost)):
+            if u is not None and np.all(np.isfinite(u)) and np.all(np.isfinite(eps)):
                 p, vv = rollout(float(s), v0, u)
-                eps = np.maximum(self._eps.value, 0.0)
-                # the objective re-evaluated from the solution in NumPy: CVXPY's value carries
-                # the cancellation of the expanded constant term (~1e-5 absolute)
-                du = np.diff(np.concatenate(([self._u_prev.value], u)))
+                eps = np.maximum(eps, 0.0)
+                # the objective evaluated from the solution in NumPy (CVXPY's value carries the
+                # cancellation of the expanded constant term, ~1e-5 absolute)
+                du = np.diff(np.concatenate(([up], u)))
                 cost = (self._w_v * np.sum((vv[1:] - v_ref) ** 2) + self._w_u * np.sum(u * u)
                         + self._w_j * np.sum(du * du) + self._rho * np.sum(eps * eps))
                 max_slack = float(np.max(eps))
@@ -300,6 +310,28 @@ class LongitudinalMPC:
         nan = np.full(self.horizon + 1, np.nan)
         return MPCResult(False, self.fallback(a_prev), nan[:-1].copy(), nan, nan.copy(),
                          math.inf, status)
+
+
+    def _solve_cvxpy(self, p0: float, v0: float, up: float, v_cap: float, v_ref: float,
+                     a: np.ndarray, b: np.ndarray, c: np.ndarray
+                     ) -> tuple[str, np.ndarray | None, np.ndarray | None]:
+        """The reference backend: bind the parameters, solve with Clarabel through CVXPY."""
+        self._p0.value, self._v0.value, self._u_prev.value = p0, v0, up
+        self._q_v.value = np.full(self.horizon, -2.0 * self._w_v * v_ref)
+        self._q_u0.value = -2.0 * self._w_j * up
+        self._r.value = self.horizon * self._w_v * v_ref ** 2 + self._w_j * up * up
+        self._v_cap.value = v_cap
+        self._a.value, self._b.value, self._c.value = a, b, c
+        try:
+            with warnings.catch_warnings():  # a non-optimal status is handled by the caller
+                warnings.simplefilter("ignore", UserWarning)
+                self.problem.solve(solver=self._cp.CLARABEL, **self.solver_options)
+            status = str(self.problem.status)
+        except self._cp.error.SolverError as exc:  # numerical trouble inside Clarabel
+            return f"error: {exc}", None, None
+        if status not in _OPTIMAL or self._u.value is None:
+            return status, None, None
+        return status, np.array(self._u.value), np.array(self._eps.value)
 
 
 def comfortable_braking(a_prev: float) -> float:
