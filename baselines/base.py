@@ -39,19 +39,29 @@ QUEUE_ACCEL: float = 1.0
 CREEP_SPEED: float = 1.0
 
 
-def lateral_gap_ok(o: Observed, s0: float = 2.0, t_ahead: float = 0.5,
-                   t_behind: float = 0.8) -> bool:
+#: The lateral gate's margins (bumper to bumper): ``LATERAL_S0 + t v`` with ``t`` =
+#: ``LATERAL_T_AHEAD`` times the AV's speed for an MV ahead, ``LATERAL_T_BEHIND`` times the
+#: MV's speed for an MV behind.
+LATERAL_S0, LATERAL_T_AHEAD, LATERAL_T_BEHIND = 2.0, 0.5, 0.8
+
+
+def lateral_margin(mv_ahead, v_av, v_mv):
+    """The bumper gap (m) the lane change needs: ``LATERAL_S0 + LATERAL_T_AHEAD v_av`` to an MV
+    ahead, ``LATERAL_S0 + LATERAL_T_BEHIND v_mv`` to one behind (arrays broadcast)."""
+    return np.where(mv_ahead, LATERAL_S0 + LATERAL_T_AHEAD * v_av,
+                    LATERAL_S0 + LATERAL_T_BEHIND * v_mv)
+
+
+def lateral_gap_ok(o: Observed) -> bool:
     """True when the AV can move into the main lane now: every observed MV, predicted at
-    constant speed at t = 0, 0.6 and 1.2 s, is at least ``s0 + t_ahead v_av`` m ahead or
-    ``s0 + t_behind v_mv`` m behind the AV (bumper to bumper, AV at constant speed too)."""
+    constant speed at t = 0, 0.6 and 1.2 s, keeps the :func:`lateral_margin` bumper gap to the
+    AV (at constant speed too)."""
     if len(o.ids) == 0:
         return True
     for t in (0.0, 0.6, 1.2):
         d = (o.mv_s + o.mv_v * t) - (o.s + o.v * t)          # > 0: the MV is ahead
-        ahead = d >= 0
         gap = np.abs(d) - road.VEHICLE_LENGTH
-        need = np.where(ahead, s0 + t_ahead * o.v, s0 + t_behind * o.mv_v)
-        if np.any(gap < need):
+        if np.any(gap < lateral_margin(d >= 0, o.v, o.mv_v)):
             return False
     return True
 

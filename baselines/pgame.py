@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from merge_marl.baselines.base import BasePlanner, queue_neighbours
+from merge_marl.baselines.base import BasePlanner, lateral_margin, queue_neighbours
 from merge_marl.games import conflict_point
 from merge_marl.planning.priority import Observed
 from merge_marl.sim import road
@@ -89,15 +89,33 @@ def self_cost(v: np.ndarray, jerk: np.ndarray, w_jerk: float, w_eff: float,
     return w_jerk * np.mean(jerk * jerk, axis=-1) + w_eff * np.mean((v - v_des) ** 2, axis=-1)
 
 
-def pairwise_cost(s_a: np.ndarray, s_b: np.ndarray, zone: float = 10.0) -> np.ndarray:
+def pairwise_cost(s_a: np.ndarray, s_b: np.ndarray, zone: float = 10.0,
+                  v_a: np.ndarray | None = None, v_b: np.ndarray | None = None,
+                  ramp_end: float | None = None) -> np.ndarray:
     """``(n_a, n_b)`` pairwise cost of every pair of position profiles (rows of ``s_a``,
-    ``s_b``): ``5 mean(1 / (gap + 1e-4))`` over in-zone samples + 1000 on overlap."""
+    ``s_b``): ``5 mean(1 / (gap + 1e-4))`` over in-zone samples + 1000 on overlap.
+
+    Without speeds, *overlap* is a negative bumper gap. With the speed profiles ``v_a`` (the
+    AV's) and ``v_b``, it is a gap the lane change cannot use: closer than the lateral gate's
+    margin (:func:`merge_marl.baselines.base.lateral_margin`, ``s0 + 0.5 v_a`` with the MV
+    ahead, ``s0 + 0.8 v_b`` with it behind).
+
+    A sample counts where both are in the conflict zone (``s >= -zone``); with ``ramp_end``
+    (m, the merge point 0 for the AV), only where the first player (the AV) has reached it: on
+    the ramp it is not in the MV's lane, and an AV waiting just before the merge point would
+    otherwise "overlap" every MV that drives past it."""
+    if ramp_end is None:
+        ramp_end = -zone
     sa, sb = s_a[:, None, :], s_b[None, :, :]
-    in_zone = (sa >= -zone) & (sb >= -zone)
+    in_zone = (sa >= ramp_end) & (sb >= -zone)
     raw = np.abs(sa - sb) - road.VEHICLE_LENGTH
     gap = np.maximum(raw, 0.0)
     inv = np.where(in_zone, 1.0 / (gap + 1e-4), 0.0)
-    overlap = np.any(in_zone & (raw < 0.0), axis=-1)
+    if v_a is None or v_b is None:
+        blocked = raw < 0.0
+    else:
+        blocked = raw < lateral_margin(sb >= sa, v_a[:, None, :], v_b[None, :, :])
+    overlap = np.any(in_zone & blocked, axis=-1)
     return 5.0 * np.mean(inv, axis=-1) + 1000.0 * overlap
 
 
@@ -126,7 +144,8 @@ class PGamePolicy(BasePlanner):
             t = np.arange(s_av.shape[1]) * road.TS
             s_lead = lead[0] + lead[1] * t
             # the leader is not a player: only the AV's rows change, exactness is kept
-            J_av = J_av + pairwise_cost(s_av, s_lead[None, :])[:, 0]
+            J_av = J_av + pairwise_cost(s_av, s_lead[None, :], v_a=v_av,
+                                        v_b=np.full((1, len(t)), lead[1]), ramp_end=0.0)[:, 0]
         mv = self._mv_state(o, opp)
         if mv is None:
             i = int(np.argmin(J_av))
@@ -135,7 +154,8 @@ class PGamePolicy(BasePlanner):
         else:
             s_mv, v_mv, _, j_mv = action_set(*mv, road.A_MIN, road.A_MAX)
             J_mv = self_cost(v_mv, j_mv, 1.0, 10.0, 12.0)
-            Phi = potential(J_av, J_mv, pairwise_cost(s_av, s_mv))
+            Phi = potential(J_av, J_mv, pairwise_cost(s_av, s_mv, v_a=v_av, v_b=v_mv,
+                                                           ramp_end=0.0))
             i, j = np.unravel_index(int(np.argmin(Phi)), Phi.shape)
             phi = float(Phi[i, j])
             point = float(conflict_point(o.s))
