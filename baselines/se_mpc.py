@@ -128,6 +128,8 @@ class SEMPCPolicy(MPCPlanner):
         # slot for good, a cost the 3 s QP cannot see. Both infeasible: the yield fallback.
         if not np.isfinite(min(costs)):
             i = 0
+        elif not np.isfinite(costs[1]):
+            i = 0
         else:
             i = 0 if costs[0] < costs[1] - TIE_TOL * max(1.0, abs(costs[1])) else 1
         branch = ("yield", "merge")[i]

@@ -44,7 +44,8 @@ def check_trajectory(m: LongitudinalMPC, r, s, v, a_prev) -> None:
     assert r.accel == pytest.approx(r.u[0])
 
 
-def test_built_once_dpp_and_same_problem(mpc):
+def test_built_once_dpp_and_same_problem():
+    mpc = LongitudinalMPC(backend="cvxpy")
     problem = mpc.problem
     assert problem.is_dpp()
     built = mpc.problems_built
@@ -266,3 +267,49 @@ def test_decaying_prediction():
     # a(t) = 1 - t for t < 1 s, then 0: speed gain = sum_k (1 - 0.1 k) * 0.1 for k = 0..9
     assert v[-1] == pytest.approx(10.0 + sum((1 - 0.1 * k) * 0.1 for k in range(10)))
     assert np.allclose(np.diff(s), 0.1 * v[:-1])
+
+
+TIGHT = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11, "tol_ktratio": 1e-9}
+
+
+def test_direct_clarabel_equals_the_cvxpy_reference_on_random_instances():
+    """The hot path (Clarabel's own data) and the readable CVXPY formulation are the same QP:
+    the same controls and slacks to 1e-6, the same status, on random states with slack-free,
+    slack-using and rejected branches (solved to tight tolerances, so the comparison measures
+    the formulations, not the stopping rule)."""
+    direct = LongitudinalMPC(solver_options=TIGHT)
+    ref = LongitudinalMPC(backend="cvxpy", solver_options=TIGHT)
+    assert direct.backend == "clarabel" and ref.backend == "cvxpy"
+    rng = np.random.default_rng(7)
+    statuses = set()
+    for _ in range(60):
+        s, v = rng.uniform(-60, 40), rng.uniform(0, 16)
+        a_prev, v_ref = rng.uniform(-4, 2.5), rng.uniform(4, 15)
+        branch = ("merge", "yield")[rng.integers(2)]
+        opp = constant_acceleration_prediction(s + rng.uniform(-50, 40), rng.uniform(0, 15),
+                                               rng.uniform(-2, 1.5), direct.horizon)
+        lead = constant_acceleration_prediction(s + rng.uniform(5, 60), rng.uniform(0, 15),
+                                                rng.uniform(-1, 1), direct.horizon)
+        kw = {"leader_s": lead[0], "leader_v": lead[1]} if rng.random() < 0.5 else {}
+        a, b = direct.solve(s, v, a_prev, v_ref, branch, *opp, **kw), ref.solve(
+            s, v, a_prev, v_ref, branch, *opp, **kw)
+        assert a.status == b.status and a.ok == b.ok
+        statuses.add(a.status)
+        assert a.max_slack == pytest.approx(b.max_slack, abs=1e-6)
+        if a.ok:
+            assert np.max(np.abs(a.u - b.u)) <= 1e-6
+            assert a.cost == pytest.approx(b.cost, rel=1e-6, abs=1e-6)
+    assert statuses == {"optimal", "gap_infeasible"}  # both outcomes were compared
+    assert direct.solver_failures == ref.solver_failures == 0
+
+
+def test_both_backends_are_built_once(mpc):
+    ref = LongitudinalMPC(backend="cvxpy")
+    assert ref.problem.is_dpp() and ref.problems_built == 1
+    for k in range(4):
+        mpc.solve(-30.0 + k, 9.0, 0.0, 12.0, ("merge", "yield")[k % 2])
+    assert mpc.problems_built == 1
+    with pytest.raises(ValueError, match="backend"):
+        LongitudinalMPC(backend="osqp")
+    with pytest.raises(ValueError, match="Clarabel setting"):
+        LongitudinalMPC(solver_options={"no_such_setting": 1})
