@@ -97,6 +97,7 @@ class BasePlanner:
         self.v_des = float(v_des)
         self.queue = PriorityQueue(av_accel=queue_accel, v_des=self.v_des if queue_accel else None)
         self.last_decision: dict[str, Any] = {}
+        self.decisions = 0  # decide() calls this episode
         self._failures = 0
         self._plan: np.ndarray = np.zeros(0)
         self._k = 0
@@ -108,6 +109,7 @@ class BasePlanner:
             raise ValueError(f"{type(self).__name__} drives the AV (av_0), not {agent!r}")
         self.queue.reset()
         self._failures = 0
+        self.decisions = 0
         self._plan = np.zeros(0)
         self._k = 0
         self._step = 0
@@ -144,6 +146,7 @@ class BasePlanner:
             self._decision = {"decision": "merged", "opponent": None}
             return self._follow(o), (road.VY_MAX if o.y < road.LANE_WIDTH else 0.0)
         if self._k >= len(self._plan) or self._step % self.decision_every == 0:
+            self.decisions += 1
             self._plan, self._decision = self.decide(o)
             self._k = 0
         accel = float(self._plan[self._k]) if self._k < len(self._plan) else \

@@ -60,10 +60,10 @@ def one_run(seeds: int) -> tuple[dict, list[tuple]]:
                         if orig is None:
                             continue
 
-                        def wrapped(*a, _orig=orig, _m=method, **k):
+                        def wrapped(*a, _orig=orig, _m=method, _name=name, **k):
                             t0 = time.perf_counter()
                             out = _orig(*a, **k)
-                            times[name][_m].append((time.perf_counter() - t0) * 1e3)
+                            times[_name][_m].append((time.perf_counter() - t0) * 1e3)
                             return out
                         setattr(p, method, wrapped)
                     merge_marl.run_episode(scenario, p, seed)
@@ -122,7 +122,8 @@ def main() -> None:
         cells = [f"{_median(runs, name, k, q):.3f}" for k in ("act", "decide", "mpc_solve")
                  for q in ("p50", "p95")]
         cells = [c.replace("nan", "-") for c in cells]
-        print(f"| {name} | " + " | ".join(cells) + f" | {runs[-1][name].get('problems_built_per_instance', [])} |")
+        built = runs[-1][name].get("problems_built_per_instance", [])
+        print(f"| {name} | " + " | ".join(cells) + f" | {built} |")
     print("\n| MPC backend (same recorded problems) | p50 | p95 | solves | solver failures |")
     print("|---|---|---|---|---|")
     for b in mpc_module.BACKENDS:

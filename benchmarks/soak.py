@@ -1,12 +1,16 @@
-"""Soak test: N ``random``-family episodes per registered AV policy, reporting per policy the
-episodes that raised, the episodes with a non-finite state (NaN/inf in s, v, a or y), solver
-failures (total, and episodes with any), collisions and merge failures.
+"""Soak test: N ``random``-family episodes per AV policy, reporting per policy merged, merge
+failed, collisions, solver failures per 1,000 solves (MPC solves; for PGame, which has no QP,
+per 1,000 decisions), episodes that raised and episodes with a non-finite state (NaN/inf in s,
+v, a or y).
 
-    python benchmarks/soak.py --episodes 1000            # every registered AV policy
+    python benchmarks/soak.py --episodes 10000 --policies egt ne-mpc se-mpc pgame \
+        --checkpoint results/soak                     # resumable: rerun the same command
     python benchmarks/soak.py --episodes 20 --policies egt constant-speed --json soak.json
 
-Seeds 0..N-1 (every policy sees the same layouts). Exit code 1 when any episode raised or had a
-non-finite state (collisions and merge failures are outcomes, not faults).
+Seeds ``--first-seed`` .. + N - 1 (every policy sees the same layouts). Runs on the sweep
+runner (processes, or Dask with ``--scheduler``); with ``--checkpoint`` every finished episode
+is a file there and a rerun skips it, so a killed soak resumes. Exit code 1 when any episode
+raised or had a non-finite state (collisions and merge failures are outcomes, not faults).
 """
 
 from __future__ import annotations
@@ -20,16 +24,31 @@ from typing import Any
 
 import numpy as np
 
-from merge_marl.eval.runner import Task, default_workers, episode_for, make_tasks, run_sweep
+from merge_marl.eval.episode import run_episode
+from merge_marl.eval.runner import Task, default_workers, make_tasks, run_sweep
+from merge_marl.registry import make_policy
+
+
+def _solves(policy: Any) -> int:
+    """QP solves of the policy's MPC this episode (EGT's is built on first use), else its
+    decisions (PGame), else 0."""
+    mpc = getattr(policy, "mpc", None) or getattr(policy, "_mpc", None)
+    if mpc is not None:
+        return int(mpc.solves)
+    return int(getattr(policy, "decisions", 0))
 
 
 def soak_task(task: Task) -> dict[str, Any]:
     """One episode's soak row: ``error``, ``nonfinite`` (count of non-finite recorded state
-    values), ``solver_failures``, ``collision``, ``merge_failed``, ``merged``, ``n_mv``."""
+    values), ``solver_failures``, ``solves``, ``collision``, ``merge_failed``, ``merged``,
+    ``n_mv``."""
     row: dict[str, Any] = {"policy": task.policy, "scenario": task.scenario, "seed": task.seed}
     try:
-        ep = episode_for(task.policy, task.scenario, task.seed, task.mv_policy, task.overrides)
+        policy = make_policy(task.policy)
+        ep = run_episode(task.scenario, policy, task.seed, mv_policy=task.mv_policy,
+                         **dict(task.overrides or {}))
         tr, m = ep.trajectory, ep.metrics
+        row["solves"] = _solves(policy)
         row["nonfinite"] = int(sum(np.count_nonzero(~np.isfinite(np.asarray(x, dtype=float)))
                                    for x in (tr.t, tr.s, tr.v, tr.a, tr.y)))
         row.update(solver_failures=int(m.get("solver_failures", 0) or 0),
@@ -53,6 +72,9 @@ def summarize(rows: Sequence[dict[str, Any]], policies: Sequence[str]) -> list[d
             "exception_messages": errors[:3],
             "nonfinite_episodes": sum(1 for r in ok if r["nonfinite"]),
             "solver_failures": sum(r["solver_failures"] for r in ok),
+            "solves": sum(r["solves"] for r in ok),
+            "solver_failures_per_1000_solves": round(1000.0 * sum(
+                r["solver_failures"] for r in ok) / max(1, sum(r["solves"] for r in ok)), 3),
             "solver_failure_episodes": sum(1 for r in ok if r["solver_failures"]),
             "collisions": sum(r["collision"] for r in ok),
             "merge_failures": sum(r["merge_failed"] for r in ok),
@@ -62,8 +84,8 @@ def summarize(rows: Sequence[dict[str, Any]], policies: Sequence[str]) -> list[d
 
 
 def format_report(report: Sequence[dict[str, Any]]) -> str:
-    cols = ["policy", "episodes", "exceptions", "nonfinite_episodes", "solver_failures",
-            "solver_failure_episodes", "collisions", "merge_failures", "merged"]
+    cols = ["policy", "episodes", "merged", "merge_failures", "collisions", "solver_failures",
+            "solves", "solver_failures_per_1000_solves", "exceptions", "nonfinite_episodes"]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     lines += ["| " + " | ".join(str(r[c]) for c in cols) + " |" for r in report]
     for r in report:
@@ -79,15 +101,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=100, help="episodes per policy")
     ap.add_argument("--policies", nargs="+", default=None,
                     help="AV policies (default: every registered AV policy)")
+    ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=default_workers())
+    ap.add_argument("--checkpoint", default=None,
+                    help="directory of per-episode results; a rerun resumes from it")
     ap.add_argument("--json", default=None, help="also write the report here")
     args = ap.parse_args(argv)
     if args.episodes < 1:
         ap.error("--episodes must be >= 1")
     policies = args.policies or default_av_policies()
-    tasks = make_tasks(policies, ["random"], range(args.episodes))
+    tasks = make_tasks(policies, ["random"],
+                       range(args.first_seed, args.first_seed + args.episodes))
     t0 = time.perf_counter()
-    res = run_sweep(tasks, workers=args.workers, task_fn=soak_task)
+    res = run_sweep(tasks, workers=args.workers, task_fn=soak_task,
+                    checkpoint_dir=args.checkpoint)
     wall = time.perf_counter() - t0
     report = summarize(res.rows, policies)
     print(f"soak: {args.episodes} random-family episodes x {len(policies)} policies, "

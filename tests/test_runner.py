@@ -198,4 +198,19 @@ def test_soak_reports_exceptions_and_outcomes(tmp_path, capsys):
     ref = run_sweep(make_tasks(["constant-speed"], ["random"], range(4))).frame()
     assert cs["collisions"] == int(ref["collision"].sum())
     assert cs["merged"] == int(ref["merged"].sum())
-    assert "| constant-speed | 4 | 0 | 0 |" in capsys.readouterr().out
+    assert (f"| constant-speed | 4 | {cs['merged']} | {cs['merge_failures']} | "
+            f"{cs['collisions']} |") in capsys.readouterr().out
+
+
+def test_soak_resumes_from_its_checkpoint(tmp_path):
+    soak = _load_benchmark("soak")
+    args = ["--episodes", "3", "--policies", "ne-mpc", "--workers", "1", "--checkpoint",
+            str(tmp_path / "ck"), "--json"]
+    assert soak.main([*args, str(tmp_path / "a.json")]) == 0
+    files = sorted((tmp_path / "ck").iterdir())
+    assert len(files) == 3
+    stamps = [f.stat().st_mtime_ns for f in files]
+    assert soak.main([*args, str(tmp_path / "b.json")]) == 0  # every episode from the files
+    assert [f.stat().st_mtime_ns for f in sorted((tmp_path / "ck").iterdir())] == stamps
+    a, b = (json.loads((tmp_path / n).read_text())["report"] for n in ("a.json", "b.json"))
+    assert a == b and a[0]["solves"] > 0 and a[0]["solver_failures_per_1000_solves"] == 0.0

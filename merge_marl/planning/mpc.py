@@ -140,6 +140,7 @@ class LongitudinalMPC:
         if backend not in BACKENDS:
             raise ValueError(f"unknown backend {backend!r}; valid: {list(BACKENDS)}")
         self.backend = backend
+        self.solves = 0
         self.solver_failures = 0
         self.branch_rejections = 0
         self.problems_built = 0
@@ -280,6 +281,7 @@ class LongitudinalMPC:
             if not math.isfinite(val):
                 raise ValueError(f"{name} must be finite, got {val!r}")
         a, b, c = self.soft_rows(s, v, branch, opp_s, opp_v, leader_s, leader_v)
+        self.solves += 1
         v0 = max(float(v), 0.0)
         v_cap = max(self.v_max, v0)
         lo, hi = jerk_feasible_range(v0, v_cap, self.horizon)
