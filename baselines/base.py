@@ -3,14 +3,23 @@ for the MPC-based ones, the longitudinal QP and the 2x2 forward simulation (:cla
 
 :class:`BasePlanner` does, for NE-MPC, SE-MPC and PGame alike:
 
-* opponent and leader from the priority queue (:func:`queue_neighbours`), the same as EGT's;
+* opponent and leader from the priority queue (:func:`queue_neighbours`), the same order as
+  EGT's, with two differences (docs/baselines.md, "Second release", with their measured
+  effects): the AV's own arrival is projected accelerating at ``QUEUE_ACCEL`` = 1 m/s^2 up to
+  ``v_des`` (at its current speed a stopped AV never arrives, so it waited for the whole
+  platoon), and a yield is not committed in the queue (``commit_yields = False``: each decision
+  is a static game against the queue as it is; committed yields made NE-MPC yield to MV after
+  MV and then follow the last MV of the platoon);
 * decisions every ``decision_every`` steps, the plan's controls applied open loop in between;
 * lateral motion: the AV moves toward the main lane at ``VY_MAX`` once it is in the convergence
   area and :func:`lateral_gap_ok` holds (every observed MV, predicted at constant speed over the
-  1.2 s lane change, stays at least ``s0 + 0.5 v_av`` ahead or ``s0 + 0.8 v_mv`` behind,
-  bumper to bumper, ``s0 = 2`` m); otherwise it holds (or backs off, if partly across);
+  1.2 s lane change, keeps the :func:`lateral_margin` bumper gap: ``2 + 0.5 v_av`` m ahead,
+  ``2 + 0.8 v_mv`` m behind); otherwise it holds (or backs off, if partly across);
 * end of the convergence area: the command is capped by the braking that stops the AV 5 m
   before the end (``-v^2 / (2 (remaining - 5))``), so a blocked AV waits instead of failing;
+  below ``CREEP_SPEED`` = 1 m/s it may creep forward while braking at 2 m/s^2 still stops it in
+  time (:func:`merge_marl.planning.lane.end_of_lane_cap`; without it a stopped AV could never
+  move again, and an MV stopped right behind it blocked it for good);
 * after the merge: IDM car-following (``v0 = v_des``, 1 s headway) behind the nearest MV ahead;
 * any exception inside the planner: the MPC's fallback (comfortable braking), counted in
   ``solver_failures``; ``act`` never raises.

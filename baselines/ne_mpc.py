@@ -5,7 +5,8 @@ Merging with Multi-Modal Behavior Understanding", arXiv 2311.14916 (later "Autom
 Merging via Game Theory and Branch MPC"). Formulation as in docs/spec.md section 8:
 
 * opponent: the MV immediately behind the AV in the priority queue
-  (:class:`merge_marl.planning.priority.PriorityQueue`, the same as EGT's); the AV's main-road
+  (:class:`merge_marl.planning.priority.PriorityQueue`; the AV's arrival projected accelerating
+  at 1 m/s^2, no yield committed, see :mod:`merge_marl.baselines.base`); the AV's main-road
   leader is the vehicle immediately ahead of it in that queue;
 * each behaviour step: the four joint actions forward-simulated for 3 s
   (:func:`merge_marl.planning.forward_sim.simulate_joint`), the MV scored with its *nominal* style
@@ -16,9 +17,10 @@ Merging via Game Theory and Branch MPC"). Formulation as in docs/spec.md section
 * the chosen branch of the shared longitudinal QP
   (:class:`merge_marl.planning.mpc.LongitudinalMPC`) with the opponent's forward-simulated
   trajectory of the equilibrium cell as its prediction gives the acceleration. If that QP is
-  infeasible (the game's costs cannot see that, e.g. Merge in front of an MV that keeps
-  accelerating), the other branch is solved against the same MV reply; if both fail, the MPC's
-  fallback. ``solver_failures`` counts every failed QP solve.
+  rejected (its gap cannot be reached within the 2 m slack; the game's costs cannot see that,
+  e.g. Merge in front of an MV that keeps accelerating), the other branch is solved against the
+  same MV reply; if both are rejected, the MPC's fallback. ``solver_failures`` counts solver
+  failures only (none expected: the QP is always feasible, docs/baselines.md).
 
 Numbers chosen here (the source gives none in readable form): behaviour and MPC re-solve every
 ``decision_every = 5`` steps (2 Hz; the MPC plan's controls are applied open loop in between,

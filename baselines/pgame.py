@@ -13,9 +13,15 @@ Formulation as in docs/spec.md section 8:
 * self cost ``w_jerk mean(jerk^2) + w_eff mean((v - v_des)^2)``, AV ``{1, 1}``, MV ``{1, 10}``,
   ``v_des = 12`` m/s for both (the MV's nominal IDM speed); the AV's self cost also holds its
   pairwise cost to the leader (which depends on the AV's action only, so exactness is kept);
-* pairwise cost ``5 mean(1 / (gap + 1e-4))`` over the samples where both are in the conflict
-  zone (``s >= -10`` m; ``gap = |s_av - s_mv| - L``, floored at 0), plus ``1000`` if they
-  overlap there;
+* pairwise cost ``5 mean(1 / (gap + 1e-4))`` over the samples where the MV is in the conflict
+  zone (``s >= -10`` m) and the AV has reached the merge point (``gap = |s_av - s_mv| - L``,
+  floored at 0), plus ``1000`` if they overlap there, *overlap* meaning a gap the lane change
+  cannot use (the lateral check's margins, ``2 + 0.5 v_av`` m to an MV ahead, ``2 + 0.8 v_mv``
+  m behind). Both choices are the second release's (docs/baselines.md): with overlap as a
+  negative gap PGame kept the AV beside an MV closer than the lateral check accepts until the
+  lane ran out, and with the AV's ramp samples in the zone an AV waiting before the merge point
+  "overlapped" every MV that drove past, so every joint profile cost over 1000 and the brake
+  rule held it still (random seeds 0-199: 196 -> 200 of 200 merged);
 * potential = sum of self costs + pairwise cost, an exact potential game (each player's cost is
   its self cost plus the shared pairwise cost); the global argmin over all joint pairs,
   vectorised in NumPy, is a pure Nash equilibrium;

@@ -13,8 +13,11 @@ model predictive controller with aggressiveness estimation for mandatory lane ch
   the decreasing-acceleration model ``a(t) = a0 max(0, 1 - t / T_d)``, ``T_d = 2`` s, where
   ``a0`` is the MV's current acceleration shaped by its reply: ``min(a_obs, -1)`` for Yield,
   ``max(a_obs, 0.5)`` for Accelerate (m/s^2, chosen); ``C_AV(a, BR(a))`` is the QP's optimal
-  value (two QP solves per decision) and the AV plays ``argmin_a`` (an infeasible branch costs
-  ``inf``; both infeasible: the MPC's fallback).
+  value (two QP solves per decision) and the AV plays ``argmin_a`` (a rejected branch costs
+  ``inf``; both rejected: the MPC's fallback). Ties (relative 1e-6) go to Merge: equal costs
+  mean neither branch's constraint binds within the horizon, and taking index 0 (Yield) had
+  made the AV yield to MVs 4 s behind it (docs/baselines.md; random seeds 0-39: 17 -> 31 of 40
+  merged).
 
 Aggressiveness estimate (chosen method): least squares with forgetting on the MV's observed
 accelerations against the two branch predictions. At each decision the forward simulation gives
