@@ -15,11 +15,13 @@ for the MPC-based ones, the longitudinal QP and the 2x2 forward simulation (:cla
   area and :func:`lateral_gap_ok` holds (every observed MV, predicted at constant speed over the
   1.2 s lane change, keeps the :func:`lateral_margin` bumper gap: ``2 + 0.5 v_av`` m ahead,
   ``2 + 0.8 v_mv`` m behind); otherwise it holds (or backs off, if partly across);
-* end of the convergence area: the command is capped by the braking that stops the AV 5 m
-  before the end (``-v^2 / (2 (remaining - 5))``), so a blocked AV waits instead of failing;
-  below ``CREEP_SPEED`` = 1 m/s it may creep forward while braking at 2 m/s^2 still stops it in
-  time (:func:`merge_marl.planning.lane.end_of_lane_cap`; without it a stopped AV could never
-  move again, and an MV stopped right behind it blocked it for good);
+* end of the convergence area: the command is capped so that braking at
+  ``END_RESERVE_DECEL`` = 2 m/s^2 still stops the AV 5 m before the end
+  (:func:`merge_marl.planning.lane.end_of_lane_cap` with a reserve), so a blocked AV waits
+  instead of failing, and may speed up while there is room (the first release's cap,
+  ``-v^2 / (2 (remaining - 5))``, only ever slowed it down: it could not open the fraction of a
+  metre a lane change needed in front of an MV following it, and a stopped AV never moved
+  again);
 * after the merge: IDM car-following (``v0 = v_des``, 1 s headway) behind the nearest MV ahead;
 * any exception inside the planner: the MPC's fallback (comfortable braking), counted in
   ``solver_failures``; ``act`` never raises.
@@ -43,9 +45,9 @@ from merge_marl.sim.idm import IDMParams, idm_acceleration
 #: (:func:`merge_marl.planning.priority.reachable_arrival`): a comfortable value, well inside
 #: the MPC's 2.5 m/s^2 bound.
 QUEUE_ACCEL: float = 1.0
-#: Speed (m/s) below which a baseline AV in the convergence area may creep forward
-#: (:func:`merge_marl.planning.lane.end_of_lane_cap`).
-CREEP_SPEED: float = 1.0
+#: Braking (m/s^2) a baseline AV keeps in reserve to stop before the end of the convergence
+#: area (:func:`merge_marl.planning.lane.end_of_lane_cap`): comfortable, the fallback's.
+END_RESERVE_DECEL: float = 2.0
 
 
 #: The lateral gate's margins (bumper to bumper): ``LATERAL_S0 + t v`` with ``t`` =
@@ -162,7 +164,7 @@ class BasePlanner:
             comfortable_braking(o.a)
         self._k += 1
         if o.s >= 0.0:
-            accel = max(min(accel, end_of_lane_cap(o.v, o.conv_remaining, U_MIN, CREEP_SPEED)),
+            accel = max(min(accel, end_of_lane_cap(o.v, o.conv_remaining, U_MIN, END_RESERVE_DECEL)),
                         U_MIN)
         vy = 0.0
         if o.s >= 0.0:
