@@ -164,8 +164,8 @@ class BasePlanner:
             comfortable_braking(o.a)
         self._k += 1
         if o.s >= 0.0:
-            accel = max(min(accel, end_of_lane_cap(o.v, o.conv_remaining, U_MIN, END_RESERVE_DECEL)),
-                        U_MIN)
+            cap = end_of_lane_cap(o.v, o.conv_remaining, U_MIN, END_RESERVE_DECEL)
+            accel = max(min(accel, cap), U_MIN)
         vy = 0.0
         if o.s >= 0.0:
             vy = road.VY_MAX if lateral_gap_ok(o) else (-road.VY_MAX if o.y > 0 else 0.0)
