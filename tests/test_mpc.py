@@ -269,7 +269,8 @@ def test_decaying_prediction():
     assert np.allclose(np.diff(s), 0.1 * v[:-1])
 
 
-TIGHT = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11, "tol_ktratio": 1e-9}
+TIGHT = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11, "tol_ktratio": 1e-9,
+         "iterative_refinement_enable": True}
 
 
 def test_direct_clarabel_equals_the_cvxpy_reference_on_random_instances():
@@ -301,6 +302,30 @@ def test_direct_clarabel_equals_the_cvxpy_reference_on_random_instances():
             assert a.cost == pytest.approx(b.cost, rel=1e-6, abs=1e-6)
     assert statuses == {"optimal", "gap_infeasible"}  # both outcomes were compared
     assert direct.solver_failures == ref.solver_failures == 0
+
+
+def test_hot_path_settings_are_accurate_enough(mpc):
+    """The default direct solver (iterative refinement off, for speed) against the CVXPY
+    reference at tight tolerances: controls within 1e-4 m/s^2 (the actuator does not resolve
+    less), the same decision whenever the slack is not within 1e-3 m of the 2 m bound."""
+    ref = LongitudinalMPC(backend="cvxpy", solver_options=TIGHT)
+    rng = np.random.default_rng(11)
+    compared = 0
+    for _ in range(60):
+        s, v = rng.uniform(-60, 40), rng.uniform(0, 16)
+        a_prev, v_ref = rng.uniform(-4, 2.5), rng.uniform(4, 15)
+        branch = ("merge", "yield")[rng.integers(2)]
+        opp = constant_acceleration_prediction(s + rng.uniform(-50, 40), rng.uniform(0, 15),
+                                               rng.uniform(-2, 1.5), mpc.horizon)
+        a, b = mpc.solve(s, v, a_prev, v_ref, branch, *opp), ref.solve(
+            s, v, a_prev, v_ref, branch, *opp)
+        assert a.status in ("optimal", "gap_infeasible")
+        if abs(b.max_slack - mpc.eps_max) > 1e-3:
+            assert a.ok == b.ok
+        if a.ok and b.ok:
+            assert np.max(np.abs(a.u - b.u)) <= 1e-4
+            compared += 1
+    assert compared > 20
 
 
 def test_both_backends_are_built_once(mpc):

@@ -91,6 +91,11 @@ class ClarabelQP:
         settings.verbose = False
         settings.presolve_enable = False
         settings.input_sparse_dropzeros = False
+        # Iterative refinement off: on the baselines' recorded problems it doubled the solve
+        # time (p95 3.3 -> 1.1 ms without it, benchmarks/baseline_latency.py) and bought no
+        # accuracy (largest control difference to a 1e-11-tolerance solve 4.4e-5 with it,
+        # 3.1e-5 without; docs/baselines.md).
+        settings.iterative_refinement_enable = False
         for key, val in (solver_options or {}).items():
             if not hasattr(settings, key):
                 raise ValueError(f"unknown Clarabel setting {key!r}")
