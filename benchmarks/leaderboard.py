@@ -1,4 +1,5 @@
-"""The paper's benchmark: 100 seeds x the four AV planners x S1, with its wall time.
+"""The paper's benchmark: 100 seeds x the four AV planners and the learned baseline x S1, with
+its wall time.
 
     python benchmarks/leaderboard.py                      # 100 seeds, all cores, results/paper
     python benchmarks/leaderboard.py --seeds 10 --repeat 3 --out /tmp/lb
@@ -19,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-from merge_marl.cli import PAPER_ORDER
+from merge_marl.cli import LEADERBOARD_ORDER
 from merge_marl.eval.leaderboard import write_outputs
 from merge_marl.eval.runner import default_workers, make_tasks, run_sweep, validate
 
@@ -45,7 +46,7 @@ def paper_table(policies: list[str]) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=100)
-    ap.add_argument("--policies", nargs="+", default=list(PAPER_ORDER))
+    ap.add_argument("--policies", nargs="+", default=list(LEADERBOARD_ORDER))
     ap.add_argument("--scenario", default="S1")
     ap.add_argument("--workers", type=int, default=default_workers())
     ap.add_argument("--repeat", type=int, default=1, help="fresh sweeps; the median is reported")

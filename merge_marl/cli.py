@@ -16,6 +16,8 @@ from typing import Any
 #: Default order: the paper's method first (the reference of the paired differences), then its
 #: three baselines, then every other registered AV policy alphabetically.
 PAPER_ORDER = ("egt", "ne-mpc", "se-mpc", "pgame")
+#: The default leaderboard: the paper's planners and the learned baseline.
+LEADERBOARD_ORDER = (*PAPER_ORDER, "ppo")
 
 
 class UsageError(ValueError):
@@ -43,7 +45,7 @@ def policy_table(role: str | None = None) -> list[dict[str, str]]:
 def default_av_policies() -> list[str]:
     """All registered AV policies (and any that fail to load, so they show as errors)."""
     names = [p["name"] for p in policy_table("av")]
-    first = [n for n in PAPER_ORDER if n in names]
+    first = [n for n in LEADERBOARD_ORDER if n in names]
     return first + sorted(n for n in names if n not in first)
 
 

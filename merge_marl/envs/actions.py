@@ -40,3 +40,4 @@ def clip_actions(values, low, high, out, clipped):  # pragma: no cover - compile
             count += 1
         out[k] = min(max(x, low[k]), high[k])
     return -1, count
+

@@ -28,7 +28,11 @@ float32 action is what the world applies) so the two agree to the bit.
 **Autoreset** (vector env): Gymnasium's ``AutoresetMode.NEXT_STEP`` (the 1.x default,
 ``metadata["autoreset_mode"]``): the step on which sub-env ``i`` terminates or truncates returns
 its final observation; the *next* ``step`` ignores its action, resets it and returns its first
-observation with reward 0 and ``terminated = truncated = False``. Sub-env ``i``'s generator is
+observation with reward 0 and ``terminated = truncated = False``. With
+``autoreset_mode="same_step"`` (what Stable-Baselines3 expects, :mod:`merge_marl.envs.sb3`) the
+step on which sub-env ``i`` ends resets it at once and returns its *first* observation, the
+final one in ``info["final_obs"][i]`` (mask ``info["_final_obs"]``), and the other info entries
+(``collision``, ``merged``, ...) of the episode that ended. Sub-env ``i``'s generator is
 ``numpy.random.default_rng(k + i)`` after ``reset(seed=k)`` and continues across autoresets,
 exactly like ``av_env().reset(seed=k + i)`` followed by ``reset()`` calls.
 """
@@ -241,13 +245,25 @@ class MergeVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int, scenario: str | AnyScenario | dict = "S1",
                  max_cycles: int = 300, mv_kwargs: dict[str, Any] | None = None,
-                 mv_policy: str = "idm", **overrides: Any) -> None:
+                 mv_policy: str = "idm",
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                 **overrides: Any) -> None:
         """``num_envs`` sub-envs of ``scenario`` (with field ``overrides``); ``max_cycles``
         caps an episode's steps; ``mv_kwargs`` are the IDM MVs' keyword arguments
         (as for :class:`merge_marl.policies.idm.IDMPolicy`: ``rule``, ``params``, ``omega``,
         IDM parameter overrides; the headway always comes from the scenario instance).
         ``mv_policy`` must be ``"idm"``: the batched path is the IDM's (use :func:`av_env` for
-        any other registered MV policy)."""
+        any other registered MV policy). ``autoreset_mode``: ``NEXT_STEP`` (default) or
+        ``SAME_STEP`` (module docstring)."""
+        modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+        names = {k: m for m in modes for k in (m, m.value, m.name.lower())}
+        mode = names.get(autoreset_mode) if isinstance(autoreset_mode, str | AutoresetMode) \
+            else None
+        if mode is None:
+            raise ValueError(f"autoreset_mode must be one of {[m.value for m in modes]}, "
+                             f"got {autoreset_mode!r}")
+        self.autoreset_mode = mode
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
         if mv_policy != "idm":
             raise ValueError(f"vector_env drives MVs with the batched IDM only (mv_policy='idm'),"
                              f" got {mv_policy!r}; av_env accepts any registered MV policy")
@@ -391,15 +407,26 @@ class MergeVectorEnv(VectorEnv):
                         resetting, reward, terminated, truncated)
         self._clipped += clipped
 
-        rows = np.flatnonzero(resetting)
-        if rows.size:  # NEXT_STEP autoreset: these rows ended last step, their action is ignored
-            self._reset_rows(rows)
-        self._autoreset = terminated | truncated
+        if self.autoreset_mode is AutoresetMode.SAME_STEP:
+            # the rows that ended are reset now: their final observation and info go in infos
+            rows = np.flatnonzero(terminated | truncated)
+            infos = self._infos()
+            if rows.size:
+                final = av_observations(w, np.float32)
+                self._reset_rows(rows)
+                infos["final_obs"] = final
+                infos["_final_obs"] = terminated | truncated
+        else:
+            rows = np.flatnonzero(resetting)
+            if rows.size:  # NEXT_STEP: these rows ended last step, their action is ignored
+                self._reset_rows(rows)
+            self._autoreset = terminated | truncated
+            infos = None
         self._mv_obs = perceive(w)
         if rows.size:
             self._delay.fill_rows(rows, self._mv_obs)
         obs = av_observations(w, np.float32)
-        return obs, reward, terminated, truncated, self._infos()
+        return obs, reward, terminated, truncated, infos if infos is not None else self._infos()
 
     def _infos(self) -> dict[str, np.ndarray]:
         w = self.world

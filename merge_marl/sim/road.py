@@ -27,3 +27,16 @@ CONV_LENGTH: float = 100.0
 A_MIN: float = -6.0
 A_MAX: float = 3.0
 VY_MAX: float = 1.5
+
+
+def scale_action(u):
+    """An AV action of the unit box ``[-1, 1]^2`` (clipped into it) mapped affinely onto the
+    actuator box: ``low + (u + 1) (high - low) / 2`` with ``low = [A_MIN, -VY_MAX]``,
+    ``high = [A_MAX, VY_MAX]``, i.e. ``[-6, 3]`` m/s^2 and ``[-1.5, 1.5]`` m/s (float64, any
+    leading shape). The learned baseline's action map (its Gaussian policy lives in the unit
+    box)."""
+    import numpy as np
+
+    u = np.clip(np.asarray(u, dtype=np.float64), -1.0, 1.0)
+    low, high = np.array([A_MIN, -VY_MAX]), np.array([A_MAX, VY_MAX])
+    return low + (u + 1.0) * (high - low) / 2.0

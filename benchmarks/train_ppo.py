@@ -1,0 +1,247 @@
+"""Train the shipped ``ppo`` AV policy: Stable-Baselines3 PPO on the batched vector env.
+
+    pip install -e ".[rl]"        # stable-baselines3 and torch (CPU is enough)
+    python benchmarks/train_ppo.py                      # the shipped budget (see --steps)
+    python benchmarks/train_ppo.py --steps 50000 --out /tmp/ppo   # a quick try
+    python benchmarks/train_ppo.py --compare-vec-envs 65536        # adapter vs DummyVecEnv
+
+Setup (docs/rl.md): one :class:`merge_marl.envs.gym_env.MergeVectorEnv` per scenario (S1, S2,
+S3, random; ``--envs`` sub-envs each, ``autoreset_mode="same_step"``) joined by
+:class:`merge_marl.envs.sb3.SB3VecEnv` with the unit action box, then SB3's ``VecMonitor`` and
+``VecNormalize`` (observations and rewards normalised; the observation statistics ship with the
+policy). The reward is the env's AV reward. Training seeds: the joined env is reset once with
+``seed(--seed)`` (default 900000), so sub-env ``i`` draws its episodes from generator
+``900000 + i`` and its autoresets; no evaluation uses these generators (evaluation episodes are
+``reset(seed=n)`` for small ``n``: 0-99 in the tests, 3000+ and 7000+ in the benchmarks).
+
+Writes to ``--out`` (default: the package and the tests):
+* ``policies/ppo_weights.npz`` (installed in ``merge_marl.policies``): the policy MLP's
+  weights, the observation mean and variance, clip and epsilon, and the training facts (steps,
+  wall time, seed, scenarios);
+* ``tests/data/ppo_golden.npz``: observations from evaluation-style episodes and SB3's
+  deterministic actions on them (the NumPy inference test compares to 1e-5 without torch);
+* ``docs/figures/ppo_training.png`` and ``results/ppo_training.csv``: episode return, merge rate
+  and collision rate against env steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ("S1", "S2", "S3", "random")
+
+
+def _callback_class():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Curve(BaseCallback):
+        """Per rollout: mean return, merge and collision rate of the episodes that ended."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.rows: list[dict] = []
+            self._ret = None
+            self._ended: list[tuple[float, bool, bool]] = []
+
+        def _on_step(self) -> bool:
+            for info in self.locals["infos"]:
+                ep = info.get("episode")
+                if ep is not None:
+                    self._ended.append((float(ep["r"]), info["merged"], info["collision"]))
+            return True
+
+        def _on_rollout_end(self) -> None:
+            if self._ended:
+                r = np.array(self._ended, dtype=float)
+                self.rows.append({"steps": self.num_timesteps, "episodes": len(r),
+                                  "return": float(r[:, 0].mean()),
+                                  "merge_rate": float(r[:, 1].mean()),
+                                  "collision_rate": float(r[:, 2].mean())})
+                self._ended = []
+
+    return Curve
+
+
+def export(model, vecnorm, path: Path, facts: dict) -> None:
+    """The deterministic policy as plain arrays: ``W{k}``, ``b{k}`` of the MLP (tanh hidden
+    layers, linear output = the Gaussian mean), ``obs_mean``, ``obs_var``, ``clip_obs``,
+    ``epsilon``; ``facts`` as JSON text."""
+    pol = model.policy
+    layers = [m for m in pol.mlp_extractor.policy_net if hasattr(m, "weight")]
+    arrays = {}
+    for k, lin in enumerate([*layers, pol.action_net]):
+        arrays[f"W{k}"] = lin.weight.detach().cpu().numpy().astype(np.float64)
+        arrays[f"b{k}"] = lin.bias.detach().cpu().numpy().astype(np.float64)
+    arrays["obs_mean"] = vecnorm.obs_rms.mean.astype(np.float64)
+    arrays["obs_var"] = vecnorm.obs_rms.var.astype(np.float64)
+    arrays["clip_obs"] = np.array(vecnorm.clip_obs, dtype=np.float64)
+    arrays["epsilon"] = np.array(vecnorm.epsilon, dtype=np.float64)
+    arrays["facts"] = np.array(json.dumps(facts))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, **arrays)
+
+
+def golden(model, vecnorm, path: Path, episodes: int = 4) -> None:
+    """Observations of a few evaluation-style episodes (driven by the trained policy) and SB3's
+    deterministic actions (unit box) on them."""
+    import merge_marl
+
+    obs_all = []
+    for k, sc in enumerate(SCENARIOS):
+        env = merge_marl.av_env(sc)
+        for e in range(episodes):
+            obs, _ = env.reset(seed=50_000 + 10 * k + e)
+            for _ in range(300):
+                obs_all.append(obs.copy())
+                act, _ = model.predict(vecnorm.normalize_obs(obs[None]), deterministic=True)
+                from merge_marl.sim.road import scale_action
+                obs, _, term, trunc, _ = env.step(scale_action(act[0]).astype(np.float32))
+                if term or trunc:
+                    break
+    obs_all = np.array(obs_all[::5], dtype=np.float32)
+    act, _ = model.predict(vecnorm.normalize_obs(obs_all), deterministic=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, obs=obs_all, actions=np.asarray(act, dtype=np.float64))
+
+
+def figure(rows: list[dict], path: Path, window: int = 20) -> None:
+    """Return, merge rate and collision rate per rollout (light) and their rolling mean over
+    ``window`` rollouts (bold) against env steps."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = np.array([r["steps"] for r in rows]) / 1e3
+    fig, ax = plt.subplots(1, 3, figsize=(12, 3.2), constrained_layout=True)
+    for a, key, title, colour in ((ax[0], "return", "episode return", "C0"),
+                                  (ax[1], "merge_rate", "merge rate", "C0"),
+                                  (ax[2], "collision_rate", "collision rate", "C3")):
+        y = np.array([r[key] for r in rows])
+        k = min(window, len(y))
+        smooth = np.convolve(y, np.ones(k) / k, mode="valid")
+        a.plot(steps, y, color=colour, alpha=0.25, lw=0.8)
+        a.plot(steps[k - 1:], smooth, color=colour, lw=1.8)
+        a.set(title=title, xlabel="env steps (thousands)")
+        a.grid(alpha=0.3)
+    ax[1].set_ylim(0, 1.02)
+    ax[2].set_ylim(0, None)
+    fig.suptitle(f"PPO on merge_v1 (S1, S2, S3, random; training episodes; bold: mean of "
+                 f"{window} rollouts)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def compare_vec_envs(steps: int, envs: int) -> None:
+    """PPO's training rate (env steps per wall second, collection and updates) on the joined
+    vector env against SB3's own ``DummyVecEnv`` of ``av_env``s, same sub-env count and
+    settings; and the bare stepping rate of each through SB3's interface."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    import merge_marl
+    from merge_marl.envs.sb3 import SB3VecEnv
+
+    def ours():
+        return SB3VecEnv.for_scenarios(SCENARIOS, envs, normalize_actions=True)
+
+    def dummy():
+        from gymnasium.wrappers import RescaleAction
+
+        fns = [lambda sc=sc: RescaleAction(merge_marl.av_env(sc), -1.0, 1.0)
+               for sc in SCENARIOS for _ in range(envs)]
+        from stable_baselines3.common.vec_env import DummyVecEnv
+        return DummyVecEnv(fns)
+
+    del make_vec_env
+    for name, make in (("SB3VecEnv over vector_env", ours), ("DummyVecEnv of av_env", dummy)):
+        venv = make()
+        venv.seed(1)
+        venv.reset()
+        act = np.zeros((venv.num_envs, 2), dtype=np.float32)
+        t0 = time.perf_counter()
+        n = 0
+        while n < steps // 4:
+            venv.step(act)
+            n += venv.num_envs
+        bare = n / (time.perf_counter() - t0)
+        model = PPO("MlpPolicy", VecNormalize(venv), n_steps=256, batch_size=2048,
+                    policy_kwargs={"net_arch": [64, 64]}, seed=0, device="cpu", verbose=0)
+        t0 = time.perf_counter()
+        model.learn(total_timesteps=steps)
+        rate = model.num_timesteps / (time.perf_counter() - t0)
+        print(f"{name}: {venv.num_envs} sub-envs, stepping {bare:,.0f} steps/s, "
+              f"PPO training {rate:,.0f} env steps/s")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--steps", type=int, default=800_000, help="env steps (all sub-envs)")
+    ap.add_argument("--envs", type=int, default=8, help="sub-envs per scenario")
+    ap.add_argument("--seed", type=int, default=900_000)
+    ap.add_argument("--out", type=Path, default=None,
+                    help="write everything under this directory instead of the repository")
+    ap.add_argument("--compare-vec-envs", type=int, default=0, metavar="STEPS",
+                    help="only measure PPO on our SB3 adapter against SB3's DummyVecEnv")
+    args = ap.parse_args(argv)
+    if args.compare_vec_envs:
+        import torch
+
+        torch.set_num_threads(1)
+        compare_vec_envs(args.compare_vec_envs, args.envs)
+        return 0
+
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from merge_marl.envs.sb3 import SB3VecEnv
+
+    torch.set_num_threads(1)
+    base = args.out or ROOT
+    venv = SB3VecEnv.for_scenarios(SCENARIOS, args.envs, normalize_actions=True)
+    venv.seed(args.seed)
+    vecnorm = VecNormalize(VecMonitor(venv), norm_obs=True, norm_reward=True, clip_obs=10.0)
+    model = PPO("MlpPolicy", vecnorm, n_steps=256, batch_size=2048, n_epochs=10,
+                learning_rate=3e-4, gamma=0.99, gae_lambda=0.95, ent_coef=0.0,
+                policy_kwargs={"net_arch": [64, 64]}, seed=args.seed % 2**31, device="cpu",
+                verbose=0)
+    curve = _callback_class()()
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=args.steps, callback=curve)
+    wall = time.perf_counter() - t0
+    vecnorm.training = False
+    facts = {"env_steps": int(model.num_timesteps), "wall_s": round(wall, 1),
+             "scenarios": list(SCENARIOS), "envs_per_scenario": args.envs,
+             "training_seed": args.seed, "reward": "the env's AV reward (merge_marl.sim.rewards)",
+             "algorithm": "stable-baselines3 PPO, MlpPolicy [64, 64] tanh, VecNormalize",
+             "action_box": "unit box, merge_marl.sim.road.scale_action"}
+    export(model, vecnorm, base / "policies" / "ppo_weights.npz", facts)
+    golden(model, vecnorm, base / "tests" / "data" / "ppo_golden.npz")
+    csv_path = base / "results" / "ppo_training.csv"
+    csv_path.parent.mkdir(parents=True, exist_ok=True)
+    with open(csv_path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["steps", "episodes", "return", "merge_rate",
+                                          "collision_rate"])
+        w.writeheader()
+        w.writerows(curve.rows)
+    figure(curve.rows, base / "docs" / "figures" / "ppo_training.png")
+    last = curve.rows[-5:]
+    print(json.dumps(facts))
+    print(f"last rollouts: merge rate {np.mean([r['merge_rate'] for r in last]):.3f}, "
+          f"collision rate {np.mean([r['collision_rate'] for r in last]):.3f}, "
+          f"return {np.mean([r['return'] for r in last]):.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,134 @@
+"""Stable-Baselines3's ``VecEnv`` interface over the batched vector env (optional extra ``rl``).
+
+:class:`SB3VecEnv` joins one or more :class:`merge_marl.envs.gym_env.MergeVectorEnv` (one per
+scenario, say) into one SB3 ``VecEnv`` of ``sum(num_envs)`` sub-envs, so PPO trains on the
+compiled batched core instead of SB3's ``DummyVecEnv`` of single envs (``benchmarks/
+train_ppo.py`` measures both). Conventions are SB3's (``stable_baselines3.common.vec_env``):
+
+* ``reset()`` returns the observations only, seeded by ``seed(k)`` (sub-env ``i`` of the
+  joined env gets ``k + i``; each part's own generators continue otherwise);
+* ``step_wait()`` returns ``(obs, rewards, dones, infos)`` with ``dones = terminated |
+  truncated``; a sub-env that ends is reset in the same step (the parts run with
+  ``autoreset_mode="same_step"``), its ``infos[i]["terminal_observation"]`` is the final
+  observation and ``infos[i]["TimeLimit.truncated"]`` is True for a truncation (SB3 bootstraps
+  those); ``infos[i]`` also holds ``collision``, ``merged`` and ``merge_failed`` of the step (of
+  the episode that ended, on a done step) and ``scenario``.
+
+Rewards are the vector env's (the PettingZoo env's AV reward), float32 as SB3 expects.
+
+With ``normalize_actions=True`` the action space is ``Box(-1, 1, (2,))`` and an action ``u`` is
+applied as ``low + (clip(u, -1, 1) + 1) (high - low) / 2`` of the env's box (``[-6, 3]`` m/s^2,
+``[-1.5, 1.5]`` m/s): SB3's Gaussian policies assume a symmetric unit box (its ``check_env``
+warns otherwise), and :func:`scale_action` is the one map, used by the shipped ``ppo`` policy.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env import VecEnv
+
+from merge_marl.envs.gym_env import MergeVectorEnv
+from merge_marl.sim.road import scale_action
+
+INFO_KEYS = ("collision", "merged", "merge_failed")
+
+
+class SB3VecEnv(VecEnv):
+    """SB3 ``VecEnv`` over ``parts`` (``MergeVectorEnv`` instances built with
+    ``autoreset_mode="same_step"``), concatenated in order."""
+
+    def __init__(self, parts: Sequence[MergeVectorEnv], normalize_actions: bool = False) -> None:
+        parts = list(parts)
+        if not parts:
+            raise ValueError("SB3VecEnv needs at least one MergeVectorEnv")
+        for p in parts:
+            if not isinstance(p, MergeVectorEnv):
+                raise TypeError(f"parts must be MergeVectorEnv instances, got {type(p).__name__}")
+            if p.autoreset_mode.name != "SAME_STEP":
+                raise ValueError("build the parts with autoreset_mode='same_step' (SB3 resets a "
+                                 "finished sub-env in the step that ends it)")
+        self.parts = parts
+        self.normalize_actions = bool(normalize_actions)
+        self._bounds = np.cumsum([0] + [p.num_envs for p in parts])
+        act_space = (spaces.Box(-1.0, 1.0, (2,), np.float32) if self.normalize_actions
+                     else parts[0].single_action_space)
+        super().__init__(int(self._bounds[-1]), parts[0].single_observation_space, act_space)
+        self._actions: np.ndarray | None = None
+
+    @classmethod
+    def for_scenarios(cls, scenarios: Sequence[str], envs_per_scenario: int,
+                      normalize_actions: bool = False, **kwargs: Any) -> SB3VecEnv:
+        """One ``MergeVectorEnv(envs_per_scenario, scenario, autoreset_mode="same_step",
+        **kwargs)`` per scenario, joined."""
+        return cls([MergeVectorEnv(envs_per_scenario, sc, autoreset_mode="same_step", **kwargs)
+                    for sc in scenarios], normalize_actions=normalize_actions)
+
+    # ------------------------------------------------------------------ SB3 protocol
+    def reset(self) -> np.ndarray:
+        obs = []
+        for j, p in enumerate(self.parts):
+            lo, hi = self._bounds[j], self._bounds[j + 1]
+            seeds = self._seeds[lo:hi]
+            seed = None if any(s is None for s in seeds) else [int(s) for s in seeds]
+            o, _ = p.reset(seed=seed)
+            obs.append(o)
+        self._reset_seeds()
+        self._reset_options()
+        return np.concatenate(obs)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        actions = np.asarray(actions, dtype=np.float64)
+        self._actions = scale_action(actions) if self.normalize_actions else actions
+
+    def step_wait(self):
+        if self._actions is None:
+            raise RuntimeError("step_async() first")
+        obs, rew, done, infos = [], [], [], []
+        for j, p in enumerate(self.parts):
+            lo, hi = self._bounds[j], self._bounds[j + 1]
+            o, r, te, tr, info = p.step(self._actions[lo:hi])
+            ended = te | tr
+            final = info.get("final_obs")
+            name = p.scenario.name
+            for i in range(p.num_envs):
+                d = {k: bool(info[k][i]) for k in INFO_KEYS}
+                d["scenario"] = name
+                if ended[i]:
+                    d["terminal_observation"] = final[i]
+                    d["TimeLimit.truncated"] = bool(tr[i] and not te[i])
+                infos.append(d)
+            obs.append(o)
+            rew.append(r)
+            done.append(ended)
+        self._actions = None
+        return (np.concatenate(obs), np.concatenate(rew).astype(np.float32),
+                np.concatenate(done), infos)
+
+    def close(self) -> None:
+        for p in self.parts:
+            p.close()
+
+    def _part_of(self, indices) -> list[tuple[MergeVectorEnv, int]]:
+        out = []
+        for i in self._get_indices(indices):
+            j = int(np.searchsorted(self._bounds, i, side="right") - 1)
+            out.append((self.parts[j], i - int(self._bounds[j])))
+        return out
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [getattr(p, attr_name) for p, _ in self._part_of(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        for p, _ in self._part_of(indices):
+            setattr(p, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
+        return [getattr(p, method_name)(*method_args, **method_kwargs)
+                for p, _ in self._part_of(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]

@@ -1,0 +1,86 @@
+"""The learned baseline: a PPO policy trained on the vector env, run in NumPy alone.
+
+Trained by ``benchmarks/train_ppo.py`` (Stable-Baselines3 PPO, optional extra ``rl``); the
+training facts (env steps, wall time, scenarios, seed) are stored in the weights file and
+returned by :func:`training_facts`. What it saw: S1, S2, S3 and the random family (8 sub-envs
+each, ``MergeVectorEnv(autoreset_mode="same_step")`` joined by
+:class:`merge_marl.envs.sb3.SB3VecEnv`), the env's AV reward (progress, jerk penalty, merge
+bonus, collision and merge-failure penalties: :mod:`merge_marl.sim.rewards`), observations
+normalised by SB3's ``VecNormalize`` (statistics frozen at the end of training and shipped).
+Training episodes come from generators seeded 900000 + i, disjoint from every evaluation seed.
+
+Inference, exactly SB3's deterministic ``predict``: ``x = clip((obs - mean) / sqrt(var + eps),
+-clip, clip)``; two tanh layers of 64; the linear output is the Gaussian's mean ``u`` in the
+unit box, clipped to ``[-1, 1]`` and mapped onto the AV's action box
+(:func:`merge_marl.sim.road.scale_action`: ``[-6, 3]`` m/s^2, ``[-1.5, 1.5]`` m/s).
+No torch at run time; weights in ``ppo_weights.npz`` beside this module (a few tens of kB).
+"""
+
+from __future__ import annotations
+
+import json
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from merge_marl.sim.road import scale_action
+
+WEIGHTS = Path(__file__).with_name("ppo_weights.npz")
+
+
+@lru_cache(maxsize=4)
+def _load(path: str) -> dict[str, Any]:
+    with np.load(path, allow_pickle=False) as z:
+        data = {k: z[k] for k in z.files}
+    n = sum(1 for k in data if k.startswith("W"))
+    data["layers"] = [(data[f"W{k}"], data[f"b{k}"]) for k in range(n)]
+    return data
+
+
+def training_facts(path: str | Path = WEIGHTS) -> dict[str, Any]:
+    """The training budget and setup stored with the weights (JSON fields of train_ppo.py)."""
+    return json.loads(str(_load(str(path))["facts"]))
+
+
+def unit_actions(obs: np.ndarray, path: str | Path = WEIGHTS) -> np.ndarray:
+    """SB3's deterministic action (the Gaussian mean, unit box, not yet clipped) for
+    observations ``obs`` ``(..., 56)``: the pure-NumPy forward pass."""
+    d = _load(str(path))
+    x = np.asarray(obs, dtype=np.float64)
+    x = np.clip((x - d["obs_mean"]) / np.sqrt(d["obs_var"] + float(d["epsilon"])),
+                -float(d["clip_obs"]), float(d["clip_obs"]))
+    x = x.astype(np.float32).astype(np.float64)  # SB3 feeds the network float32
+    layers = d["layers"]
+    for W, b in layers[:-1]:
+        x = np.tanh(x @ W.T + b)
+    W, b = layers[-1]
+    return x @ W.T + b
+
+
+class PPOPolicy:
+    """AV policy: the shipped PPO network (module docstring), deterministic."""
+
+    role = "av"
+    description = "PPO (Stable-Baselines3) trained on the vector env, NumPy inference"
+
+    def __init__(self, weights: str | Path = WEIGHTS) -> None:
+        weights = Path(weights)
+        if not weights.is_file():
+            raise ValueError(f"PPO weights not found: {weights}")
+        self.weights = weights
+        _load(str(weights))
+        self.last_decision: dict = {}
+
+    def reset(self, agent: str, seed: int | None = None) -> None:
+        if agent != "av_0":
+            raise ValueError(f"PPOPolicy drives the AV (av_0), not {agent!r}")
+        self.last_decision = {"decision": "learned"}
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs)
+        if not np.all(np.isfinite(obs)):
+            raise ValueError("PPOPolicy got a non-finite observation")
+        u = np.clip(unit_actions(obs, self.weights), -1.0, 1.0)
+        return scale_action(u).astype(np.float32)

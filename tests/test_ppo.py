@@ -1,0 +1,117 @@
+"""The learned baseline: NumPy inference equals SB3's (golden file, no torch needed), the shipped
+policy merges on evaluation seeds, and the SB3 adapter equals the vector env (needs the ``rl``
+extra; skipped without it)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import merge_marl
+from merge_marl.envs.actions import AV_ACTION_HIGH, AV_ACTION_LOW
+from merge_marl.envs.gym_env import MergeVectorEnv
+from merge_marl.policies.ppo import PPOPolicy, training_facts, unit_actions
+from merge_marl.registry import make_policy, policy_info
+from merge_marl.sim.road import scale_action
+
+GOLDEN = Path(__file__).parent / "data" / "ppo_golden.npz"
+#: Evaluation seeds: ``reset(seed=n)`` episodes; training drew from generators 900000 + i.
+EVAL_SEEDS = range(10)
+
+
+def test_numpy_inference_matches_sb3_golden_file():
+    with np.load(GOLDEN) as z:
+        obs, want = z["obs"], z["actions"]
+    assert len(obs) >= 50
+    got = np.clip(unit_actions(obs), -1.0, 1.0)  # SB3's predict clips to the unit box
+    assert np.max(np.abs(got - want)) <= 1e-5
+
+
+def test_registered_and_documented():
+    info = policy_info("ppo")
+    assert info["role"] == "av" and "PPO" in info["description"]
+    facts = training_facts()
+    assert facts["env_steps"] > 0 and facts["scenarios"] == ["S1", "S2", "S3", "random"]
+    p = make_policy("ppo")
+    p.reset("av_0", 0)
+    with pytest.raises(ValueError, match="non-finite"):
+        p.act(np.full(56, np.nan, dtype=np.float32))
+    with pytest.raises(ValueError, match="av_0"):
+        p.reset("mv_0")
+    with pytest.raises(ValueError, match="not found"):
+        PPOPolicy("/no/such/weights.npz")
+
+
+def test_scale_action_maps_the_unit_box_onto_the_av_box():
+    assert np.allclose(scale_action([-1, -1]), AV_ACTION_LOW)
+    assert np.allclose(scale_action([1, 1]), AV_ACTION_HIGH)
+    assert np.allclose(scale_action([0, 0]), [-1.5, 0.0])  # mid-box: (-6 + 3) / 2
+    assert np.allclose(scale_action([5, -5]), [3.0, -1.5])  # clipped first
+
+
+@pytest.mark.parametrize("scenario", ["S1", "S2", "S3"])
+def test_shipped_policy_merges_on_evaluation_seeds(scenario):
+    m = [merge_marl.run_episode(scenario, "ppo", s).metrics for s in EVAL_SEEDS]
+    assert sum(x["collision"] for x in m) == 0
+    assert sum(x["merged"] for x in m) >= 9
+
+
+def _sb3():
+    return pytest.importorskip("stable_baselines3")
+
+
+def test_same_step_autoreset_matches_single_envs():
+    """``autoreset_mode="same_step"``: sub-env i equals ``av_env().reset(seed=k + i)`` followed
+    by ``reset()`` at each episode end; the final observation is in ``info["final_obs"]``."""
+    n, k = 3, 21
+    venv = MergeVectorEnv(n, "S2", autoreset_mode="same_step")
+    obs, _ = venv.reset(seed=k)
+    singles = [merge_marl.av_env("S2") for _ in range(n)]
+    assert np.array_equal(obs, np.stack([e.reset(seed=k + i)[0] for i, e in enumerate(singles)]))
+    rng = np.random.default_rng(1)
+    ends = 0
+    for _ in range(700):
+        act = np.stack([rng.uniform(-2, 2.5, n), np.full(n, 1.5)], 1).astype(np.float32)
+        obs, rew, te, tr, info = venv.step(act)
+        for i, e in enumerate(singles):
+            o, r, t1, t2, _ = e.step(act[i])
+            assert (r, t1, t2) == (rew[i], te[i], tr[i])
+            if t1 or t2:
+                assert info["_final_obs"][i] and np.array_equal(info["final_obs"][i], o)
+                o, _ = e.reset()
+                ends += 1
+            assert np.array_equal(obs[i], o)
+    assert ends >= 3
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        MergeVectorEnv(1, "S1", autoreset_mode="disabled")
+
+
+def test_sb3_adapter_same_step_reset_matches_single_env():
+    """Sub-env i of the adapter equals ``av_env().reset(seed=k + i)`` over two episodes:
+    observations, rewards, dones and the terminal observation."""
+    _sb3()
+    from merge_marl.envs.sb3 import SB3VecEnv
+
+    n, k = 2, 11
+    sb3 = SB3VecEnv([MergeVectorEnv(n, "random", autoreset_mode="same_step")])
+    sb3.seed(k)
+    obs = sb3.reset()
+    singles = [merge_marl.av_env("random") for _ in range(n)]
+    s_obs = [e.reset(seed=k + i)[0] for i, e in enumerate(singles)]
+    assert np.array_equal(obs, np.stack(s_obs))
+    episodes = np.zeros(n, dtype=int)
+    action = np.array([0.8, 1.5], dtype=np.float32)
+    while episodes.min() < 2:
+        obs, rew, done, infos = sb3.step(np.tile(action, (n, 1)))
+        for i, e in enumerate(singles):
+            o, r, te, tr, _ = e.step(action)
+            assert r == pytest.approx(rew[i], abs=1e-6)
+            assert bool(te or tr) == bool(done[i])
+            if done[i]:
+                assert np.array_equal(infos[i]["terminal_observation"], o)
+                assert infos[i]["TimeLimit.truncated"] == bool(tr and not te)
+                o, _ = e.reset()
+                episodes[i] += 1
+            assert np.array_equal(obs[i], o)
