@@ -115,3 +115,16 @@ def test_sb3_adapter_same_step_reset_matches_single_env():
                 o, _ = e.reset()
                 episodes[i] += 1
             assert np.array_equal(obs[i], o)
+
+
+def test_supersuit_parameter_shared_route_runs():
+    """docs/rl.md's multi-agent example (needs supersuit and the rl extra; skipped without)."""
+    ss = pytest.importorskip("supersuit")
+    sb3 = _sb3()
+    env = ss.pad_action_space_v0(ss.pad_observations_v0(merge_marl.parallel_env("S1")))
+    venv = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(env), 2, num_cpus=0,
+                                 base_class="stable_baselines3")
+    assert venv.num_envs == 2 * 6  # 1 AV + 5 MVs per copy
+    model = sb3.PPO("MlpPolicy", venv, n_steps=16, batch_size=32, device="cpu")
+    model.learn(total_timesteps=192)
+    assert model.num_timesteps >= 192
