@@ -1,8 +1,9 @@
 """The learned baseline: a PPO policy trained on the vector env, run in NumPy alone.
 
-Trained by ``benchmarks/train_ppo.py`` (Stable-Baselines3 PPO, optional extra ``rl``); the
-training facts (env steps, wall time, scenarios, seed) are stored in the weights file and
-returned by :func:`training_facts`. What it saw: S1, S2, S3 and the random family (8 sub-envs
+Trained by ``benchmarks/train_ppo.py`` (Stable-Baselines3 PPO, optional extra ``rl``) for
+**6,004,736 env steps, 411 s of wall time** on the 2-core reference machine; the training facts
+(env steps, wall time, scenarios, seed) are stored in the weights file and returned by
+:func:`training_facts`. What it saw: S1, S2, S3 and the random family (8 sub-envs
 each, ``MergeVectorEnv(autoreset_mode="same_step")`` joined by
 :class:`merge_marl.envs.sb3.SB3VecEnv`), the env's AV reward (progress, jerk penalty, merge
 bonus, collision and merge-failure penalties: :mod:`merge_marl.sim.rewards`), observations
@@ -13,7 +14,11 @@ Inference, exactly SB3's deterministic ``predict``: ``x = clip((obs - mean) / sq
 -clip, clip)``; two tanh layers of 64; the linear output is the Gaussian's mean ``u`` in the
 unit box, clipped to ``[-1, 1]`` and mapped onto the AV's action box
 (:func:`merge_marl.sim.road.scale_action`: ``[-6, 3]`` m/s^2, ``[-1.5, 1.5]`` m/s).
-No torch at run time; weights in ``ppo_weights.npz`` beside this module (a few tens of kB).
+No torch at run time; weights in ``ppo_weights.npz`` beside this module (39 kB).
+
+What it does (docs/rl.md): merges in every S1-S3 evaluation episode without collision, by
+accelerating and cutting in (the MVs brake hard for it: the reward has no term for them); on
+the random family it merged 27 and collided in 5 of 40 fresh episodes.
 """
 
 from __future__ import annotations
