@@ -30,12 +30,13 @@ while the MV's threshold is below its upper bound, and always at least ``T`` beh
 last yielded to (with a legible speed reduction, see :meth:`EGTPolicy._law`).
 
 After the merge point (convergence area): the lane-change MPC
-(:class:`merge_marl.planning.mpc.LongitudinalMPC`, one CVXPY/Clarabel QP built once) keeps the
+(:class:`merge_marl.planning.mpc.LongitudinalMPC`, one Clarabel QP built once) keeps the
 chosen gap: leader = the MV ahead of the AV, opponent = the MV behind (branch ``"merge"``), or, when
 the AV yields to the MV beside it, branch ``"yield"`` against it. The AV moves laterally at
-``lateral_speed`` (1.2 m/s) once the gap is safe (see :meth:`EGTPolicy._gap_safe`). If the QP fails,
-the MPC's documented fallback (comfortable braking within the jerk limit) is applied, no lateral
-move is started, and ``solver_failures`` counts it.
+``lateral_speed`` (1.2 m/s) once the gap is safe (see :meth:`EGTPolicy._gap_safe`). If the QP's
+plan is rejected (its gap cannot be reached) or the solver fails, the MPC's documented fallback
+(comfortable braking within the jerk limit) is applied and no lateral move is started;
+``solver_failures`` counts the solver failures.
 """
 
 from __future__ import annotations
