@@ -88,6 +88,7 @@ def test_same_step_autoreset_matches_single_envs():
         MergeVectorEnv(1, "S1", autoreset_mode="disabled")
 
 
+@pytest.mark.rl
 def test_sb3_adapter_same_step_reset_matches_single_env():
     """Sub-env i of the adapter equals ``av_env().reset(seed=k + i)`` over two episodes:
     observations, rewards, dones and the terminal observation."""
@@ -117,6 +118,7 @@ def test_sb3_adapter_same_step_reset_matches_single_env():
             assert np.array_equal(obs[i], o)
 
 
+@pytest.mark.rl
 def test_supersuit_parameter_shared_route_runs():
     """docs/rl.md's multi-agent example (needs supersuit and the rl extra; skipped without)."""
     ss = pytest.importorskip("supersuit")
