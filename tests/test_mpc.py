@@ -328,6 +328,23 @@ def test_hot_path_settings_are_accurate_enough(mpc):
     assert compared > 20
 
 
+def test_hot_path_stopping_short_is_solved_again_with_refinement():
+    # a yield QP from the soak (SE-MPC, random seed 3390) on which Clarabel without iterative
+    # refinement stopped at "almost solved", a solver failure before the retry
+    from pathlib import Path
+
+    z = np.load(Path(__file__).parent / "data" / "mpc_almost_solved.npz")
+    m = LongitudinalMPC()
+    r = m.solve(float(z["s"]), float(z["v"]), float(z["a_prev"]), float(z["v_ref"]),
+                str(z["branch"]), z["opp_s"], z["opp_v"], z["leader_s"], z["leader_v"])
+    assert m._qp.retries == 1  # the hot path did stop short
+    assert r.status in ("optimal", "gap_infeasible") and m.solver_failures == 0
+    ref = LongitudinalMPC(backend="cvxpy", solver_options=TIGHT)
+    b = ref.solve(float(z["s"]), float(z["v"]), float(z["a_prev"]), float(z["v_ref"]),
+                  str(z["branch"]), z["opp_s"], z["opp_v"], z["leader_s"], z["leader_v"])
+    assert r.status == b.status
+
+
 def test_both_backends_are_built_once(mpc):
     ref = LongitudinalMPC(backend="cvxpy")
     assert ref.problem.is_dpp() and ref.problems_built == 1

@@ -87,24 +87,41 @@ class ClarabelQP:
         b[self._n_eq + 2 * N: self._n_eq + 3 * N] = -u_min
         b[self._n_eq + 4 * N: self._n_eq + 6 * N] = du_max
         self._q = np.zeros(n)
+        self._options = dict(solver_options or {})
+        settings = self._settings(refine=False)
+        cones = [clarabel.ZeroConeT(self._n_eq),
+                 clarabel.NonnegativeConeT(m_bounds + SOFT_ROWS * N)]
+        self._solver = clarabel.DefaultSolver(self._P, self._q, A, b, cones, settings)
+        # retried with refinement on when the hot path stops short (unless the caller set it)
+        self._retry = not settings.iterative_refinement_enable
+        self._cones = cones
+        self._refined = None  # built on first need
+        self.retries = 0
+        self._solved = clarabel.SolverStatus.Solved
+        self._cols = (P_, V_, U_, E_)
+
+    def _settings(self, refine: bool):
+        """Clarabel settings: presolve and zero-dropping off (data updates), quiet, iterative
+        refinement ``refine``, then the caller's ``solver_options``.
+
+        Iterative refinement is off on the hot path: on the baselines' recorded problems it
+        doubled the solve time (p95 3.3 -> 1.1 ms without it, benchmarks/baseline_latency.py)
+        and bought no accuracy (largest control difference to a 1e-11-tolerance solve 4.4e-5
+        with it, 3.1e-5 without; docs/baselines.md). The rare solve that then stops short of
+        the tolerances ("almost solved": 37 of about 870,000 QP solves in the 40,000-episode
+        soak) is solved again with it on (:meth:`solve`)."""
+        import clarabel
+
         settings = clarabel.DefaultSettings()
         settings.verbose = False
         settings.presolve_enable = False
         settings.input_sparse_dropzeros = False
-        # Iterative refinement off: on the baselines' recorded problems it doubled the solve
-        # time (p95 3.3 -> 1.1 ms without it, benchmarks/baseline_latency.py) and bought no
-        # accuracy (largest control difference to a 1e-11-tolerance solve 4.4e-5 with it,
-        # 3.1e-5 without; docs/baselines.md).
-        settings.iterative_refinement_enable = False
-        for key, val in (solver_options or {}).items():
+        settings.iterative_refinement_enable = refine
+        for key, val in self._options.items():
             if not hasattr(settings, key):
                 raise ValueError(f"unknown Clarabel setting {key!r}")
             setattr(settings, key, val)
-        cones = [clarabel.ZeroConeT(self._n_eq),
-                 clarabel.NonnegativeConeT(m_bounds + SOFT_ROWS * N)]
-        self._solver = clarabel.DefaultSolver(self._P, self._q, A, b, cones, settings)
-        self._solved = clarabel.SolverStatus.Solved
-        self._cols = (P_, V_, U_, E_)
+        return settings
 
     @staticmethod
     def _slots(A, first_row: int, col0: int) -> np.ndarray:
@@ -143,6 +160,16 @@ class ClarabelQP:
         data[self._slot_v] = -np.asarray(b, dtype=float)
         self._solver.update(q=q, b=bb, A=data)
         sol = self._solver.solve()
+        if sol.status != self._solved and self._retry:
+            import clarabel
+
+            self.retries += 1
+            if self._refined is None:
+                self._refined = clarabel.DefaultSolver(self._P, q, self._A, bb, self._cones,
+                                                       self._settings(refine=True))
+            else:
+                self._refined.update(q=q, b=bb, A=data)
+            sol = self._refined.solve()
         if sol.status != self._solved:
             return _status_name(sol.status), None, None
         x = np.asarray(sol.x)
