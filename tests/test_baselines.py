@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -122,3 +124,86 @@ def test_pairwise_cost_by_hand():
     # pair 0: gap 5 at both samples; pair 1: gap -2 -> 0 (overlap) at both
     assert P[0, 0] == pytest.approx(5.0 / (5.0 + 1e-4))
     assert P[0, 1] == pytest.approx(5.0 / 1e-4 + 1000.0)
+
+
+def test_pairwise_cost_with_lane_change_margins_and_the_ramp_by_hand():
+    # AV 10 m ahead of the MV (bumper gap 5 m) at 10 m/s: the lane change needs 2 + 0.8 * 10
+    # = 10 m behind it, so with speeds the pair overlaps; without, it does not
+    sa, sb = np.array([[10.0, 11.0]]), np.array([[0.0, 1.0]])
+    va, vb = np.full((1, 2), 10.0), np.full((1, 2), 10.0)
+    assert pairwise_cost(sa, sb) == pytest.approx(5.0 / (5.0 + 1e-4))
+    assert pairwise_cost(sa, sb, v_a=va, v_b=vb) == pytest.approx(5.0 / (5.0 + 1e-4) + 1000.0)
+    # MV 20 m ahead (bumper 15 m) of the AV at 10 m/s: needs 2 + 0.5 * 10 = 7 m: no overlap
+    assert pairwise_cost(sb, sb + 20.0, v_a=va, v_b=vb) == pytest.approx(5.0 / (15.0 + 1e-4))
+    # an AV still on the ramp (s < 0) is not in the MV's lane with ramp_end=0: no cost at all
+    ramp, mv = np.array([[-3.0, -2.0]]), np.array([[-3.0, -2.0]])
+    assert pairwise_cost(ramp, mv)[0, 0] > 1000.0
+    assert pairwise_cost(ramp, mv, ramp_end=0.0)[0, 0] == 0.0
+
+
+def test_lateral_margin_by_hand():
+    from merge_marl.baselines.base import lateral_margin
+
+    assert lateral_margin(True, 10.0, 4.0) == pytest.approx(2.0 + 0.5 * 10.0)   # MV ahead
+    assert lateral_margin(False, 10.0, 4.0) == pytest.approx(2.0 + 0.8 * 4.0)   # MV behind
+
+
+def test_reachable_arrival_by_hand():
+    from merge_marl.planning.priority import reachable_arrival
+
+    # 0.7 m from rest at 1 m/s^2: sqrt(2 * 0.7 / 1)
+    assert reachable_arrival(0.7, 0.0, 1.0, 12.0) == pytest.approx(math.sqrt(1.4))
+    # 100 m from 4 m/s: 8 s up to 12 m/s covers 64 m, then 36 m at 12 m/s: 8 + 3
+    assert reachable_arrival(100.0, 4.0, 1.0, 12.0) == pytest.approx(11.0)
+    # at or above v_des: the current speed
+    assert reachable_arrival(60.0, 15.0, 1.0, 12.0) == pytest.approx(4.0)
+    assert reachable_arrival(-1.0, 5.0, 1.0, 12.0) == 0.0
+
+
+def test_baselines_queue_puts_a_stopped_av_ahead_of_a_far_mv():
+    # the AV stopped 0.7 m before the merge point, an MV 30 m upstream at 8 m/s (3.75 s away):
+    # at the current speed the AV never arrives and has no opponent; the baselines' queue
+    # (reachable arrival, 1.18 s) makes that MV its opponent
+    from merge_marl.planning.priority import Observed, PriorityQueue
+
+    o = Observed(s=-0.7, v=0.0, a=0.0, y=0.0, conv_remaining=100.0, merged=False,
+                 ids=np.array([0]), mv_s=np.array([-30.0]), mv_v=np.array([8.0]),
+                 mv_a=np.array([0.0]))
+    assert PriorityQueue().opponent(o) is None
+    assert PriorityQueue(av_accel=1.0, v_des=12.0).opponent(o) == 0
+    assert make_policy("ne-mpc").queue.av_accel == 1.0
+    with pytest.raises(ValueError, match="av_accel"):
+        PriorityQueue(av_accel=-1.0, v_des=12.0)
+
+
+def _av_obs(s, v, mvs, conv=100.0):
+    """An AV observation: ego ``s, v``; ``mvs`` = [(id, s, v), ...] in the first slots."""
+    obs = np.zeros(56, dtype=np.float32)
+    obs[:6] = [s, v, 0.0, 0.0, conv, 0.0]
+    for k, (i, ms, mv) in enumerate(mvs):
+        obs[6 + 5 * k: 11 + 5 * k] = [1.0, i, ms, mv, 0.0]
+    return obs
+
+
+def test_se_mpc_ties_go_to_merge_and_keep_the_queue_slot():
+    # the MV 50 m behind: within the 3 s horizon neither branch's rows bind, both QPs cost the
+    # same; the first release took Yield (index 0) and gave the MV the AV's slot
+    p = make_policy("se-mpc")
+    p.reset("av_0", 0)
+    p.act(_av_obs(-100.0, 11.0, [(0, -150.0, 11.0)]))
+    d = p.last_decision
+    assert d["opponent"] == "mv_0"
+    assert d["qp_cost"]["yield"] == pytest.approx(d["qp_cost"]["merge"], rel=1e-6)
+    assert d["decision"] == "merge"
+
+
+def test_se_mpc_prefers_a_feasible_yield_to_a_rejected_merge():
+    # MV 6 m behind the AV at the same 11 m/s, 25 m before the merge point: merging ahead of it
+    # needs L + s0 + T_h v = 18 m, out of reach -> Merge rejected (inf), Yield feasible; the
+    # tie rule once compared inf - 1e-6 inf (NaN) and took the rejected Merge
+    p = make_policy("se-mpc")
+    p.reset("av_0", 0)
+    p.act(_av_obs(-25.0, 11.0, [(0, -31.0, 11.0)]))
+    d = p.last_decision
+    assert math.isinf(d["qp_cost"]["merge"]) and math.isfinite(d["qp_cost"]["yield"])
+    assert d["decision"] == "yield"
