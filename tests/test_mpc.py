@@ -269,6 +269,24 @@ def test_decaying_prediction():
     assert np.allclose(np.diff(s), 0.1 * v[:-1])
 
 
+def random_instances(rng, horizon: int, leaders: bool, n: int = 60):
+    """``n`` random MPC inputs ``(args, kwargs)``: states, branches and opponent predictions
+    that give slack-free, slack-using and rejected plans; half with a leader if ``leaders``."""
+    for _ in range(n):
+        s, v = rng.uniform(-60, 40), rng.uniform(0, 16)
+        a_prev, v_ref = rng.uniform(-4, 2.5), rng.uniform(4, 15)
+        branch = ("merge", "yield")[rng.integers(2)]
+        opp = constant_acceleration_prediction(s + rng.uniform(-50, 40), rng.uniform(0, 15),
+                                               rng.uniform(-2, 1.5), horizon)
+        kw = {}
+        if leaders:
+            lead = constant_acceleration_prediction(s + rng.uniform(5, 60), rng.uniform(0, 15),
+                                                    rng.uniform(-1, 1), horizon)
+            if rng.random() < 0.5:
+                kw = {"leader_s": lead[0], "leader_v": lead[1]}
+        yield (s, v, a_prev, v_ref, branch, *opp), kw
+
+
 TIGHT = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11, "tol_ktratio": 1e-9,
          "iterative_refinement_enable": True}
 
@@ -281,19 +299,9 @@ def test_direct_clarabel_equals_the_cvxpy_reference_on_random_instances():
     direct = LongitudinalMPC(solver_options=TIGHT)
     ref = LongitudinalMPC(backend="cvxpy", solver_options=TIGHT)
     assert direct.backend == "clarabel" and ref.backend == "cvxpy"
-    rng = np.random.default_rng(7)
     statuses = set()
-    for _ in range(60):
-        s, v = rng.uniform(-60, 40), rng.uniform(0, 16)
-        a_prev, v_ref = rng.uniform(-4, 2.5), rng.uniform(4, 15)
-        branch = ("merge", "yield")[rng.integers(2)]
-        opp = constant_acceleration_prediction(s + rng.uniform(-50, 40), rng.uniform(0, 15),
-                                               rng.uniform(-2, 1.5), direct.horizon)
-        lead = constant_acceleration_prediction(s + rng.uniform(5, 60), rng.uniform(0, 15),
-                                                rng.uniform(-1, 1), direct.horizon)
-        kw = {"leader_s": lead[0], "leader_v": lead[1]} if rng.random() < 0.5 else {}
-        a, b = direct.solve(s, v, a_prev, v_ref, branch, *opp, **kw), ref.solve(
-            s, v, a_prev, v_ref, branch, *opp, **kw)
+    for args, kw in random_instances(np.random.default_rng(7), direct.horizon, leaders=True):
+        a, b = direct.solve(*args, **kw), ref.solve(*args, **kw)
         assert a.status == b.status and a.ok == b.ok
         statuses.add(a.status)
         assert a.max_slack == pytest.approx(b.max_slack, abs=1e-6)
@@ -309,16 +317,9 @@ def test_hot_path_settings_are_accurate_enough(mpc):
     reference at tight tolerances: controls within 1e-4 m/s^2 (the actuator does not resolve
     less), the same decision whenever the slack is not within 1e-3 m of the 2 m bound."""
     ref = LongitudinalMPC(backend="cvxpy", solver_options=TIGHT)
-    rng = np.random.default_rng(11)
     compared = 0
-    for _ in range(60):
-        s, v = rng.uniform(-60, 40), rng.uniform(0, 16)
-        a_prev, v_ref = rng.uniform(-4, 2.5), rng.uniform(4, 15)
-        branch = ("merge", "yield")[rng.integers(2)]
-        opp = constant_acceleration_prediction(s + rng.uniform(-50, 40), rng.uniform(0, 15),
-                                               rng.uniform(-2, 1.5), mpc.horizon)
-        a, b = mpc.solve(s, v, a_prev, v_ref, branch, *opp), ref.solve(
-            s, v, a_prev, v_ref, branch, *opp)
+    for args, kw in random_instances(np.random.default_rng(11), mpc.horizon, leaders=False):
+        a, b = mpc.solve(*args, **kw), ref.solve(*args, **kw)
         assert a.status in ("optimal", "gap_infeasible")
         if abs(b.max_slack - mpc.eps_max) > 1e-3:
             assert a.ok == b.ok
