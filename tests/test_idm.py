@@ -314,3 +314,19 @@ def test_constant_speed_av_has_failures_in_s1():
             obs, _, _, _, infos = env.step(actions)
         bad += infos["av_0"]["collision"] or infos["av_0"]["merge_failed"]
     assert 0 < bad < 10
+
+
+def test_equilibrium_flow_and_lane_capacity_by_hand():
+    from merge_marl.sim.idm import equilibrium_flow, lane_capacity
+
+    p = IDMParams()  # v0 = 12, s0 = 2, delta = 4
+    # at 9 m/s, T = 1.5 s: s_e = 15.5 / sqrt(1 - 0.75^4) = 18.7415 m; q = 3600 * 9 / 23.7415
+    s_e = 15.5 / math.sqrt(1 - 0.75 ** 4)
+    assert float(equilibrium_flow(9.0, 1.5, p)) == pytest.approx(3600 * 9 / (s_e + 5.0))
+    cap, v_cap = lane_capacity(1.5, p)
+    grid = np.linspace(0.01, 11.99, 20001)
+    assert cap == pytest.approx(float(equilibrium_flow(grid, 1.5, p).max()), rel=1e-6)
+    assert cap == pytest.approx(1396.3, abs=0.1) and v_cap == pytest.approx(7.92, abs=0.01)
+    assert lane_capacity(1.0, p)[0] > cap > lane_capacity(2.0, p)[0]
+    with pytest.raises(ValueError, match="headway"):
+        lane_capacity(0.0, p)

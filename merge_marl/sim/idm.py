@@ -282,6 +282,35 @@ def lag_step(applied, commanded, gain, emergency_decel, lagged):
             applied[i, k] = a
 
 
+def equilibrium_flow(v, T: float, p: IDMParams = IDMParams(), length: float | None = None):
+    """IDM steady-state flow (veh/h) of a single lane where every driver keeps speed ``v`` (m/s)
+    with time headway ``T`` (s): ``3600 v / (s_e(v) + L)``, the equilibrium gap
+    ``s_e(v) = (s0 + v T) / sqrt(1 - (v / v0)^delta)`` (the IDM's steady state, Treiber &
+    Kesting, *Traffic Flow Dynamics*, 2013) and ``L`` the vehicle length (m, default the
+    road's)."""
+    L = road.VEHICLE_LENGTH if length is None else float(length)
+    v = np.asarray(v, dtype=float)
+    gap = (p.s0 + v * T) / np.sqrt(1.0 - (v / p.v0) ** p.delta)
+    return 3600.0 * v / (gap + L)
+
+
+def lane_capacity(T: float, p: IDMParams = IDMParams(), length: float | None = None
+                  ) -> tuple[float, float]:
+    """``(capacity (veh/h), speed (m/s) at it)``: the maximum of :func:`equilibrium_flow` over
+    ``0 < v < v0`` (bounded scalar search). With the section-6 IDM (v0 = 12 m/s, s0 = 2 m,
+    delta = 4, L = 5 m) and T = 1.5 s: about 1,396 veh/h at 7.9 m/s. (``v0 / (s0 + v0 T + L)``,
+    1,728 veh/h, is not the capacity: it ignores the free-road term, which makes the
+    equilibrium gap grow without bound as v approaches v0.)"""
+    from scipy.optimize import minimize_scalar
+
+    if not (math.isfinite(T) and T > 0):
+        raise ValueError(f"T must be a positive time headway (s), got {T!r}")
+    res = minimize_scalar(lambda v: -float(equilibrium_flow(v, T, p, length)),
+                          bounds=(1e-6, p.v0 * (1.0 - 1e-9)), method="bounded",
+                          options={"xatol": 1e-8})
+    return float(-res.fun), float(res.x)
+
+
 @njit(cache=True)
 def _idm_many(v, gap, dv, T, v0, prm, out):
     """:func:`_idm` over flat arrays; ``gap = inf`` means no leader."""
