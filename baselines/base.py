@@ -7,9 +7,9 @@ for the MPC-based ones, the longitudinal QP and the 2x2 forward simulation (:cla
   EGT's, with two differences (docs/baselines.md, "Second release", with their measured
   effects): the AV's own arrival is projected accelerating at ``QUEUE_ACCEL`` = 1 m/s^2 up to
   ``v_des`` (at its current speed a stopped AV never arrives, so it waited for the whole
-  platoon), and a yield is not committed in the queue (``commit_yields = False``: each decision
-  is a static game against the queue as it is; committed yields made NE-MPC yield to MV after
-  MV and then follow the last MV of the platoon);
+  platoon), and a yield is not committed in the queue (each decision is a static game against
+  the queue as it is; committed yields made NE-MPC yield to MV after MV and then follow the
+  last MV of the platoon);
 * decisions every ``decision_every`` steps, the plan's controls applied open loop in between;
 * lateral motion: the AV moves toward the main lane at ``VY_MAX`` once it is in the convergence
   area and :func:`lateral_gap_ok` holds (every observed MV, predicted at constant speed over the
@@ -94,9 +94,6 @@ class BasePlanner:
 
     role = "av"
     description = ""
-    #: Whether a yield moves the AV behind that MV in the queue for good (EGT's Algorithm 1).
-    #: The baselines play a static game each decision: no memory between decisions.
-    commit_yields = False
 
     def __init__(self, decision_every: int = 5, v_des: float = 12.0,
                  queue_accel: float | None = QUEUE_ACCEL) -> None:
@@ -181,12 +178,6 @@ class BasePlanner:
         else:
             a = idm_acceleration(o.v, np.inf, 0.0, 1.0, p)
         return float(np.clip(a, U_MIN, U_MAX))
-
-    def _yielded(self, mv: int) -> None:
-        """The decision yielded to ``mv``: committed in the queue only when
-        ``commit_yields`` (Algorithm 1's "behind it for good")."""
-        if self.commit_yields:
-            self.queue.yield_to(mv)
 
     def _mv_state(self, o: Observed, mv: int | None) -> tuple[float, float, float] | None:
         if mv is None:

@@ -79,8 +79,6 @@ class NEMPCPolicy(MPCPlanner):
             i = 1 - i
             res = self.mpc.solve(o.s, o.v, o.a, self.v_des, branch, roll.mv_s[i, j],
                                  roll.mv_v[i, j], *lead_pred)
-        if branch == "yield":
-            self._yielded(opp)
         t_av, _ = self.queue.arrivals(o)
         return plan_from(res, comfortable_braking(o.a), self.decision_every), {
             "decision": branch, "opponent": f"mv_{opp}", "equilibrium": eq["kind"],

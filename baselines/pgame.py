@@ -166,8 +166,6 @@ class PGamePolicy(BasePlanner):
             phi = float(Phi[i, j])
             point = float(conflict_point(o.s))
             first = bool(_arrival(s_av[i], point) <= _arrival(s_mv[j], point))
-            if not first:
-                self._yielded(opp)
             decision = {"decision": "merge" if first else "yield", "opponent": f"mv_{opp}",
                         "potential": phi}
         if phi > 1000.0:

@@ -33,6 +33,7 @@ Other numbers as NE-MPC (decision and re-solve every 5 steps, ``v_des = 12`` m/s
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -127,17 +128,12 @@ class SEMPCPolicy(MPCPlanner):
             costs.append(res.cost)
             replies.append(j)
         # Yield only when strictly cheaper: equal costs mean neither branch's constraint binds
-        # within the horizon (the MV is still far), and a yield would give up the AV's queue
-        # slot for good, a cost the 3 s QP cannot see. Both infeasible: the yield fallback.
-        if not np.isfinite(min(costs)):
-            i = 0
-        elif not np.isfinite(costs[1]):
-            i = 0
-        else:
-            i = 0 if costs[0] < costs[1] - TIE_TOL * max(1.0, abs(costs[1])) else 1
+        # within the horizon (the MV is still far) and the plans are the same; calling it a
+        # yield would also feed the estimator the yield branch's predictions for an MV that is
+        # not interacting yet. A rejected Merge (inf) never wins; both rejected: the fallback.
+        merge_ok = math.isfinite(costs[1])
+        i = 1 if merge_ok and costs[0] >= costs[1] - TIE_TOL * max(1.0, costs[1]) else 0
         branch = ("yield", "merge")[i]
-        if branch == "yield":
-            self._yielded(opp)
         # the estimator's two predictions for the AV action taken
         self._pred = (opp, roll.mv_a[i, 0], roll.mv_a[i, 1], 0)
         return plan_from(results[i], comfortable_braking(o.a), self.decision_every), {

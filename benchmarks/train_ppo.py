@@ -92,6 +92,7 @@ def golden(model, vecnorm, path: Path, episodes: int = 4) -> None:
     """Observations of a few evaluation-style episodes (driven by the trained policy) and SB3's
     deterministic actions (unit box) on them."""
     import merge_marl
+    from merge_marl.sim.road import scale_action
 
     obs_all = []
     for k, sc in enumerate(SCENARIOS):
@@ -101,7 +102,6 @@ def golden(model, vecnorm, path: Path, episodes: int = 4) -> None:
             for _ in range(300):
                 obs_all.append(obs.copy())
                 act, _ = model.predict(vecnorm.normalize_obs(obs[None]), deterministic=True)
-                from merge_marl.sim.road import scale_action
                 obs, _, term, trunc, _ = env.step(scale_action(act[0]).astype(np.float32))
                 if term or trunc:
                     break
@@ -144,9 +144,9 @@ def compare_vec_envs(steps: int, envs: int) -> None:
     """PPO's training rate (env steps per wall second, collection and updates) on the joined
     vector env against SB3's own ``DummyVecEnv`` of ``av_env``s, same sub-env count and
     settings; and the bare stepping rate of each through SB3's interface."""
+    from gymnasium.wrappers import RescaleAction
     from stable_baselines3 import PPO
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import VecNormalize
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     import merge_marl
     from merge_marl.envs.sb3 import SB3VecEnv
@@ -155,14 +155,9 @@ def compare_vec_envs(steps: int, envs: int) -> None:
         return SB3VecEnv.for_scenarios(SCENARIOS, envs, normalize_actions=True)
 
     def dummy():
-        from gymnasium.wrappers import RescaleAction
+        return DummyVecEnv([lambda sc=sc: RescaleAction(merge_marl.av_env(sc), -1.0, 1.0)
+                            for sc in SCENARIOS for _ in range(envs)])
 
-        fns = [lambda sc=sc: RescaleAction(merge_marl.av_env(sc), -1.0, 1.0)
-               for sc in SCENARIOS for _ in range(envs)]
-        from stable_baselines3.common.vec_env import DummyVecEnv
-        return DummyVecEnv(fns)
-
-    del make_vec_env
     for name, make in (("SB3VecEnv over vector_env", ours), ("DummyVecEnv of av_env", dummy)):
         venv = make()
         venv.seed(1)

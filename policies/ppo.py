@@ -52,7 +52,10 @@ def training_facts(path: str | Path = WEIGHTS) -> dict[str, Any]:
 def unit_actions(obs: np.ndarray, path: str | Path = WEIGHTS) -> np.ndarray:
     """SB3's deterministic action (the Gaussian mean, unit box, not yet clipped) for
     observations ``obs`` ``(..., 56)``: the pure-NumPy forward pass."""
-    d = _load(str(path))
+    return _forward(_load(str(path)), obs)
+
+
+def _forward(d: dict[str, Any], obs: np.ndarray) -> np.ndarray:
     x = np.asarray(obs, dtype=np.float64)
     x = np.clip((x - d["obs_mean"]) / np.sqrt(d["obs_var"] + float(d["epsilon"])),
                 -float(d["clip_obs"]), float(d["clip_obs"]))
@@ -75,7 +78,7 @@ class PPOPolicy:
         if not weights.is_file():
             raise ValueError(f"PPO weights not found: {weights}")
         self.weights = weights
-        _load(str(weights))
+        self._net = _load(str(weights))
         self.last_decision: dict = {}
 
     def reset(self, agent: str, seed: int | None = None) -> None:
@@ -87,5 +90,5 @@ class PPOPolicy:
         obs = np.asarray(obs)
         if not np.all(np.isfinite(obs)):
             raise ValueError("PPOPolicy got a non-finite observation")
-        u = np.clip(unit_actions(obs, self.weights), -1.0, 1.0)
+        u = np.clip(_forward(self._net, obs), -1.0, 1.0)
         return scale_action(u).astype(np.float32)

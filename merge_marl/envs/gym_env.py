@@ -421,12 +421,12 @@ class MergeVectorEnv(VectorEnv):
             if rows.size:  # NEXT_STEP: these rows ended last step, their action is ignored
                 self._reset_rows(rows)
             self._autoreset = terminated | truncated
-            infos = None
+            infos = self._infos()
         self._mv_obs = perceive(w)
         if rows.size:
             self._delay.fill_rows(rows, self._mv_obs)
         obs = av_observations(w, np.float32)
-        return obs, reward, terminated, truncated, infos if infos is not None else self._infos()
+        return obs, reward, terminated, truncated, infos
 
     def _infos(self) -> dict[str, np.ndarray]:
         w = self.world

@@ -49,6 +49,8 @@ class Renderer:
         ax.clear()
         conv = float(world.conv_length[0])
         x_min, x_max = -200.0, conv + 40.0
+        # the window: view_m long, the AV 40% in, clamped to the drawn road
+        lo = min(max(float(world.s[0, 0]) - 0.4 * self.view_m, x_min), x_max - self.view_m)
         lane = road.LANE_WIDTH
         main_y = lane  # main-lane centre in the AV's lateral coordinates
         ax.add_patch(Rectangle((x_min, main_y - lane / 2), x_max - x_min, lane, color="0.55",
@@ -61,14 +63,13 @@ class Renderer:
         ax.axvline(0, color="white", lw=0.5)
 
         cmap = colormaps["coolwarm"]
-        lo_text = min(max(float(world.s[0, 0]) - 0.4 * self.view_m, x_min), x_max - self.view_m)
         n = int(world.active[0].sum())
         L, W = road.VEHICLE_LENGTH, road.VEHICLE_WIDTH
         for i in range(1, n):
             s = float(world.s[0, i])
             omega = float(instance.omega[i - 1]) if instance is not None else 0.5
             ax.add_patch(Rectangle((s - L / 2, main_y - W / 2), L, W, color=cmap(omega)))
-            if lo_text <= s <= lo_text + self.view_m:
+            if lo <= s <= lo + self.view_m:
                 ax.text(s, main_y + W / 2 + 0.4, f"mv_{i - 1}", ha="center", fontsize=6)
         s_av = float(world.s[0, 0])
         y_av = float(world.y[0]) + _ramp_offset(s_av)
@@ -88,7 +89,6 @@ class Renderer:
         t = float(world.step_count[0]) * road.TS
         ax.set_title(f"t = {t:5.1f} s  v_av = {world.v[0, 0]:4.1f} m/s  {' '.join(status)}",
                      fontsize=8, loc="left", y=0.0, pad=-14)
-        lo = min(max(s_av - 0.4 * self.view_m, x_min), x_max - self.view_m)
         ax.set_xlim(lo, lo + self.view_m)
         y_mid = lane / 2 - 0.25 * self._view_h + 2 * lane  # the main road in the upper part
         ax.set_ylim(y_mid - self._view_h / 2, y_mid + self._view_h / 2)

@@ -57,11 +57,9 @@ TABLE_III: tuple[Column, ...] = (
 #: The paper's Table III as its numbers read (docs/spec.md section 9): its "max jerk" is the max
 #: over the tests of each test's mean MV |jerk|, not the max of instantaneous jerk.
 TABLE_III_READING: tuple[Column, ...] = (
-    Column("mean_jerk_mv", "Mean jerk (m/s^3)", "lower"),
+    TABLE_III[0],
     Column("mean_jerk_mv_max", "Max over episodes of mean jerk (m/s^3)", "lower"),
-    Column("terminal_speed_tail", "Terminal speed (m/s)", "higher"),
-    Column("collision_rate", "Collision rate (%)", "lower", 100.0),
-    Column("mean_ttc", "Mean TTC (s)", "higher"),
+    *TABLE_III[2:5],
 )
 
 

@@ -304,14 +304,16 @@ class LongitudinalMPC:
                     return MPCResult(True, float(u[0]), np.array(u), p, vv, float(cost), status,
                                      max_slack)
                 self.branch_rejections += 1
-                nan = np.full(self.horizon + 1, np.nan)
-                return MPCResult(False, self.fallback(a_prev), nan[:-1].copy(), nan, nan.copy(),
-                                 math.inf, "gap_infeasible", max_slack)
+                return self._not_ok(a_prev, "gap_infeasible", max_slack)
             status = "nan"
         self.solver_failures += 1
+        return self._not_ok(a_prev, status)
+
+    def _not_ok(self, a_prev: float, status: str, max_slack: float = math.nan) -> MPCResult:
+        """A rejected or failed solve: the fallback acceleration, NaN plan, infinite cost."""
         nan = np.full(self.horizon + 1, np.nan)
         return MPCResult(False, self.fallback(a_prev), nan[:-1].copy(), nan, nan.copy(),
-                         math.inf, status)
+                         math.inf, status, max_slack)
 
 
     def _solve_cvxpy(self, p0: float, v0: float, up: float, v_cap: float, v_ref: float,

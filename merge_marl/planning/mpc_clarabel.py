@@ -39,7 +39,7 @@ class ClarabelQP:
         self.N = N
         ts = road.TS
         self._w_v, self._w_j = w_v, w_j
-        self._u_min, self._u_max, self._du_max = u_min, u_max, du_max
+        self._du_max = du_max
         n = 4 * N
         P_, V_, U_, E_ = 0, N, 2 * N, 3 * N  # column offsets of p, v, u, eps
         eye = sp.identity(N, format="csc")
@@ -98,7 +98,7 @@ class ClarabelQP:
         self._refined = None  # built on first need
         self.retries = 0
         self._solved = clarabel.SolverStatus.Solved
-        self._cols = (P_, V_, U_, E_)
+        self._v_col, self._u_col = V_, U_
 
     def _settings(self, refine: bool):
         """Clarabel settings: presolve and zero-dropping off (data updates), quiet, iterative
@@ -143,7 +143,7 @@ class ClarabelQP:
         (m/s^2, already clipped), speed cap ``v_cap`` and reference ``v_ref`` (m/s), and the
         soft rows ``a p + b v + eps >= c`` (each ``(3, N)``)."""
         N, ts = self.N, road.TS
-        _, V_, U_, _ = self._cols
+        V_, U_ = self._v_col, self._u_col
         q = self._q
         q[V_:V_ + N] = -2.0 * self._w_v * v_ref
         q[U_] = -2.0 * self._w_j * u_prev
