@@ -282,16 +282,33 @@ def lag_step(applied, commanded, gain, emergency_decel, lagged):
             applied[i, k] = a
 
 
+def desired_gap(v, v_leader, T, p: IDMParams = IDMParams()):
+    """IDM desired bumper gap (m) ``s* = s0 + max(0, v T + v (v - v_leader) / (2 sqrt(a_max
+    b)))`` at speed ``v`` and leader speed ``v_leader`` (m/s) with time headway ``T`` (s), NumPy
+    broadcasting (a float for scalars): the ``s*`` of :func:`_idm`, for code outside the
+    compiled kernels (the inflow entry rule)."""
+    v = np.asarray(v, dtype=float)
+    dynamic = v * np.asarray(T, dtype=float) + v * (v - np.asarray(v_leader, dtype=float)) / (
+        2.0 * math.sqrt(p.a_max * p.b))
+    out = p.s0 + np.maximum(dynamic, 0.0)
+    return float(out) if out.ndim == 0 else out
+
+
+def equilibrium_gap(v, T, p: IDMParams = IDMParams()):
+    """IDM equilibrium bumper gap (m) of a driver keeping speed ``v`` (m/s) with time headway
+    ``T`` (s) behind a leader at the same speed: ``s_e(v) = (s0 + v T) / sqrt(1 - (v /
+    v0)^delta)`` (the IDM's steady state, Treiber & Kesting, *Traffic Flow Dynamics*, 2013);
+    NumPy broadcasting."""
+    v = np.asarray(v, dtype=float)
+    return (p.s0 + v * np.asarray(T, dtype=float)) / np.sqrt(1.0 - (v / p.v0) ** p.delta)
+
+
 def equilibrium_flow(v, T: float, p: IDMParams = IDMParams(), length: float | None = None):
     """IDM steady-state flow (veh/h) of a single lane where every driver keeps speed ``v`` (m/s)
-    with time headway ``T`` (s): ``3600 v / (s_e(v) + L)``, the equilibrium gap
-    ``s_e(v) = (s0 + v T) / sqrt(1 - (v / v0)^delta)`` (the IDM's steady state, Treiber &
-    Kesting, *Traffic Flow Dynamics*, 2013) and ``L`` the vehicle length (m, default the
-    road's)."""
+    with time headway ``T`` (s): ``3600 v / (s_e(v) + L)``, ``s_e`` the
+    :func:`equilibrium_gap` and ``L`` the vehicle length (m, default the road's)."""
     L = road.VEHICLE_LENGTH if length is None else float(length)
-    v = np.asarray(v, dtype=float)
-    gap = (p.s0 + v * T) / np.sqrt(1.0 - (v / p.v0) ** p.delta)
-    return 3600.0 * v / (gap + L)
+    return 3600.0 * np.asarray(v, dtype=float) / (equilibrium_gap(v, T, p) + L)
 
 
 def lane_capacity(T: float, p: IDMParams = IDMParams(), length: float | None = None

@@ -1,0 +1,188 @@
+"""Gap acceptance of a human ramp driver (docs/spec.md section 13, policy ``ramp-idm``).
+
+A human ramp driver follows IDM on the ramp and in the convergence area and starts its lateral
+move into the main lane when the adjacent gap meets the classic *critical-gap* (gap acceptance)
+rule of freeway merging: the **lead gap** (to the main-lane vehicle that would be ahead of it)
+and the **lag gap** (to the one that would be behind it) must each be at least that driver's
+critical gap. Pure NumPy, vectorised; nothing here steps a vehicle.
+
+Coordinates as in :mod:`merge_marl.sim.road`: ``s`` (m) at the vehicle's centre along its own
+lane, merge point at ``s = 0``; inside the convergence area (``0 <= s <= CONV_LENGTH``) ramp and
+main-lane positions are comparable, so the gaps are bumper to bumper, ``lead_s - s - L`` and
+``s - lag_s - L`` (``L`` = 5 m).
+
+**The rule** (:func:`accepts_gap`). Each gap is read as a *time* gap of the vehicle that will
+follow across it after the merge, and must also leave a minimum *space* gap:
+
+* lead side: ``lead_gap / max(v, V_MIN) >= lead_s`` and ``lead_gap >= MIN_SPACE_GAP``;
+* lag side: ``lag_gap / max(lag_v, V_MIN) >= lag_s`` and ``lag_gap >= MIN_SPACE_GAP``;
+
+with ``lead_s``, ``lag_s`` (s) the driver's :class:`CriticalGap`. ``MIN_SPACE_GAP`` is the IDM
+jam distance ``s0`` = 2 m (section 6), the space a driver keeps to a stopped leader; the speeds
+are floored at ``V_MIN`` = 0.1 m/s so that a stopped vehicle has a large but finite time gap.
+Together they make a stopped (or crawling) ramp vehicle at the end of the convergence area
+accept the gap behind a stopped main-road vehicle only if at least 2 m of road separate them;
+the time gap then binds again as soon as the neighbour behind moves. Both comparisons are
+``>=``: a gap exactly at the threshold is accepted.
+
+**Critical gaps** (:func:`sample_critical_gaps`) are drawn once per driver and held for its
+whole trip (a driver-specific threshold, not a per-step coin flip), log-normally distributed
+across drivers: ``lead_s = LEAD_MEDIAN_S * exp(LOG_SIGMA z1)``, ``lag_s = LAG_MEDIAN_S *
+exp(LOG_SIGMA z2)``, ``(z1, z2)`` standard normal with correlation ``LEAD_LAG_RHO``, then clipped
+to ``CLIP_S`` = [0.5, 3.0] s.
+
+Sources and which figure comes from where (values rounded; none is a calibrated estimate for
+this road):
+
+* *Form*: separate lead and lag critical gaps, both of which must be met, each log-normal so it
+  is always positive: Ahmed, Ben-Akiva, Koutsopoulos & Mishalani, "Models of freeway lane
+  changing and gap acceptance behavior", ISTTT 13 (1996); Toledo, Koutsopoulos & Ben-Akiva,
+  "Modeling integrated lane-changing behavior", Transportation Research Record 1857 (2003), and
+  "Integrated driving behavior modeling", Transportation Research Part C 15(2) (2007), as
+  implemented in MITSIMLab (``critical gap = exp(X beta + sigma eps)`` for the lead and the lag
+  side; checked in a public port of MITSIMLab's lane-changing code). Those models estimate
+  *space* gaps with speed terms; this module uses the time-gap form, which folds the speed
+  dependence into the threshold.
+* *Correlation* ``LEAD_LAG_RHO`` = 0.5: Toledo et al. give every driver one individual-specific
+  random term entering both the lead and the lag critical gap, so a driver who accepts short
+  lead gaps also accepts short lag gaps. The value 0.5 is a modelling choice, not theirs.
+* *Medians* 1.0 s (lead) and 1.5 s (lag), *spread* ``LOG_SIGMA`` = 0.3 and the clip: chosen for
+  this benchmark. The lag threshold is the larger (the driver behind must react to the merge),
+  as in MITSIMLab's mandatory-lane-change parameters, whose lag constant (0.587) exceeds the
+  lead one (0.384) in log space; the empirical on-ramp analysis of
+  Daamen, Loot & Hoogendoorn, "Empirical analysis of merging behavior at freeway on-ramp",
+  Transportation Research Record 2188 (2010), measured accepted and rejected lead and lag gaps
+  at Dutch on-ramps, the setting these thresholds stand for. Their tables could not be
+  retrieved here, so no figure below is quoted from them; recalibrate the medians against them
+  (or Marczak, Daamen & Buisson, Transportation Research Part C 36, 2013) before reading
+  absolute merge rates as field-realistic.
+* The *HCM* has no microscopic critical gap for freeway merges (its merge analysis is
+  macroscopic); its two-way-stop base critical headway (6.2 s for a minor-street right turn
+  onto a two-lane major street, HCM 2010 chapter 19, quoted from memory) describes a start
+  from standstill at an intersection and is not used here.
+
+**Intended use by the env** (``ramp-idm``). Each step, for a ramp driver in the convergence
+area that has not started its lateral move: find the main-lane vehicles immediately ahead of
+and behind its ``s`` (NaN, ``+inf`` / ``-inf`` for none) and call :func:`accepts_gap` with its
+own :class:`CriticalGap`; on ``True`` it starts the lateral move. On ``False`` it keeps following
+IDM, with the end of the convergence area as a virtual stopped leader (:func:`lane_end_gap`), so
+a driver who finds no acceptable gap slows down, stops before the end and waits there, checking
+every step, until a gap is accepted (its own speed is then ~0, so the lead side needs only the
+2 m space gap and the lag side the main-road follower's time gap). The env, not this module,
+decides whether to re-check during the move.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from merge_marl.sim import road
+
+#: Median critical time gaps (s) of the lead and lag sides (see the module docstring).
+LEAD_MEDIAN_S: float = 1.0
+LAG_MEDIAN_S: float = 1.5
+#: Standard deviation of ``ln(critical gap)`` across drivers (both sides).
+LOG_SIGMA: float = 0.3
+#: Correlation of a driver's ``ln(lead)`` and ``ln(lag)`` critical gaps.
+LEAD_LAG_RHO: float = 0.5
+#: Plausible range (s) every sampled critical gap is clipped into.
+CLIP_S: tuple[float, float] = (0.5, 3.0)
+#: Minimum bumper gap (m) on either side: the IDM jam distance s0 (``IDMParams.s0``, section 6;
+#: written out here because merge_marl.sim.idm loads Numba).
+MIN_SPACE_GAP: float = 2.0
+#: Speed floor (m/s) under the time gaps: a stopped vehicle's time gap is large, not infinite.
+V_MIN: float = 0.1
+
+
+@dataclass(frozen=True)
+class CriticalGap:
+    """One driver's critical time gaps (s): ``lead_s`` to the main-lane vehicle ahead (gap over
+    the ramp vehicle's own speed) and ``lag_s`` from the one behind (gap over its speed). Both
+    finite and > 0. The default is the median driver."""
+
+    lead_s: float = LEAD_MEDIAN_S
+    lag_s: float = LAG_MEDIAN_S
+
+    def __post_init__(self) -> None:
+        for name in ("lead_s", "lag_s"):
+            x = getattr(self, name)
+            if not (isinstance(x, int | float | np.integer | np.floating) and math.isfinite(x)
+                    and x > 0):
+                raise ValueError(f"CriticalGap.{name} must be a finite time gap > 0 s, got {x!r}")
+
+
+def sample_critical_gaps(n: int, rng: np.random.Generator | int | None = None, *,
+                         lead_median: float = LEAD_MEDIAN_S, lag_median: float = LAG_MEDIAN_S,
+                         sigma: float = LOG_SIGMA, rho: float = LEAD_LAG_RHO,
+                         clip: tuple[float, float] = CLIP_S) -> tuple[np.ndarray, np.ndarray]:
+    """Critical time gaps (s) of ``n`` drivers: ``(lead, lag)``, two float64 arrays ``(n,)``.
+
+    ``ln(lead / lead_median)`` and ``ln(lag / lag_median)`` are ``N(0, sigma^2)`` with
+    correlation ``rho`` across a driver's two sides, independent across drivers; both are then
+    clipped to ``clip``. The clip leaves the medians unchanged (it only moves the tails: with
+    the defaults about 1% of lead gaps sit at 0.5 s and 1% of lag gaps at 3.0 s). ``rng``: a
+    NumPy Generator (or a seed); one ``(2, n)`` standard-normal draw, so a seed gives the same
+    drivers whatever else the caller samples afterwards. ``CriticalGap(lead[i], lag[i])`` is
+    driver ``i``."""
+    if not (isinstance(n, int | np.integer) and n >= 0):
+        raise ValueError(f"n must be a whole number of drivers >= 0, got {n!r}")
+    lo, hi = clip
+    if not (0 < lo <= hi and math.isfinite(hi)):
+        raise ValueError(f"clip must be (lo, hi) with 0 < lo <= hi < inf (s), got {clip!r}")
+    if not (lead_median > 0 and lag_median > 0 and sigma >= 0 and -1.0 <= rho <= 1.0):
+        raise ValueError("need lead_median > 0, lag_median > 0, sigma >= 0 and -1 <= rho <= 1")
+    rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    z = rng.standard_normal((2, int(n)))
+    z_lag = rho * z[0] + math.sqrt(1.0 - rho * rho) * z[1]
+    lead = np.clip(lead_median * np.exp(sigma * z[0]), lo, hi)
+    lag = np.clip(lag_median * np.exp(sigma * z_lag), lo, hi)
+    return lead, lag
+
+
+def accepts_gap(s, v, lead_s, lead_v, lag_s, lag_v,
+                critical: CriticalGap | tuple[np.ndarray, np.ndarray],
+                length: float = road.VEHICLE_LENGTH, *, min_gap: float = MIN_SPACE_GAP,
+                v_min: float = V_MIN):
+    """Whether a ramp driver at ``s`` (m) doing ``v`` (m/s) accepts the main-lane gap between
+    a lead vehicle at ``lead_s`` and a lag vehicle at ``lag_s`` (m, centres) doing ``lag_v``.
+
+    Accepted iff both sides pass (module docstring): ``lead_gap >= lead_s * max(v, v_min)``
+    and ``lag_gap >= lag_s * max(lag_v, v_min)`` (the time-gap tests, written as products so a
+    zero speed needs no division), and each bumper gap ``>= min_gap`` (m). ``lead_gap = lead_s
+    - s - length``, ``lag_gap = s - lag_s - length``. A side with no vehicle (``lead_s`` NaN or
+    ``+inf``, ``lag_s`` NaN or ``-inf``) passes. A present lag vehicle whose speed is NaN, or a
+    NaN own speed with a lead present, fails (conservative). ``lead_v`` is not used: the lead
+    side's time gap is the ramp vehicle's own, since it is the one that follows across that gap
+    after the merge; the argument keeps the call symmetric.
+
+    ``critical``: a :class:`CriticalGap` (one threshold for all) or ``(lead, lag)`` arrays as
+    from :func:`sample_critical_gaps`. Every argument broadcasts; scalars give a Python
+    ``bool``, arrays a bool array of the broadcast shape."""
+    del lead_v  # see the docstring: the lead side's time gap uses the ramp vehicle's speed
+    if isinstance(critical, CriticalGap):
+        crit_lead, crit_lag = critical.lead_s, critical.lag_s
+    else:
+        crit_lead, crit_lag = (np.asarray(x, dtype=np.float64) for x in critical)
+    s, v, lead_s, lag_s, lag_v = (np.asarray(x, dtype=np.float64)
+                                  for x in (s, v, lead_s, lag_s, lag_v))
+    no_lead = np.isnan(lead_s) | np.isposinf(lead_s)
+    no_lag = np.isnan(lag_s) | np.isneginf(lag_s)
+    with np.errstate(invalid="ignore"):  # inf - inf where a side is absent: masked below
+        lead_gap = lead_s - s - length
+        lag_gap = s - lag_s - length
+        lead_ok = (lead_gap >= min_gap) & (lead_gap >= crit_lead * np.maximum(v, v_min))
+        lag_ok = (lag_gap >= min_gap) & (lag_gap >= crit_lag * np.maximum(lag_v, v_min))
+    out = (no_lead | lead_ok) & (no_lag | lag_ok)
+    return bool(out) if out.ndim == 0 else out
+
+
+def lane_end_gap(s, conv_length: float = road.CONV_LENGTH):
+    """Gap (m) from a ramp vehicle at ``s`` to the end of the convergence area, for its IDM
+    while no gap is accepted: the end acts as a stopped virtual leader (speed 0). Measured from
+    the centre, ``conv_length - s``, because the env counts a failed merge when the centre
+    reaches ``conv_length``; IDM then halts the centre about ``s0`` = 2 m short of it."""
+    out = float(conv_length) - np.asarray(s, dtype=np.float64)
+    return float(out) if out.ndim == 0 else out

@@ -1,0 +1,285 @@
+"""Inflow demand (merge_marl.sim.inflow): validation, presets and their capacity figures,
+arrival statistics over seeds, exact AV counts, the headway mix, the steady-state main road,
+the agent pool and the entry rule."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from merge_marl.sim import road
+from merge_marl.sim.idm import equilibrium_flow, idm_acceleration
+from merge_marl.sim.inflow import (
+    INFLOW_PRESETS,
+    MAIN_FLOW,
+    RAMP_FLOW,
+    InflowDemand,
+    av_count,
+    demand_fraction,
+    desired_gap,
+    entry_is_clear,
+    equilibrium_speed,
+    mean_headway,
+    mix_capacity,
+    pool_size,
+    road_capacity,
+    sample_arrivals,
+    sample_headways,
+    steady_state,
+)
+from merge_marl.sim.scenario import ScenarioError
+
+# the section-6 IDM (IDMParams defaults) and the road, written out by hand
+V0, A_MAX, B, S0, L = 12.0, 1.5, 2.0, 2.0, 5.0
+SEEDS = range(400)
+PRESET = INFLOW_PRESETS["inflow-25"]
+
+
+def _phi(z):
+    return 0.5 * (1.0 + math.erf(z / math.sqrt(2.0)))
+
+
+def _gap_by_hand(v, T):
+    """IDM equilibrium bumper gap (m): (s0 + v T) / sqrt(1 - (v / v0)^4)."""
+    return (S0 + v * np.asarray(T)) / np.sqrt(1.0 - (v / V0) ** 4)
+
+
+def _mean_headway_by_quadrature():
+    """E[T] of the default mix by numerical integration (not the closed form in the module)."""
+    x = np.linspace(-6.0, 6.0, 240_001)
+    w = np.exp(-0.5 * x * x)
+    w /= w.sum()
+    return float(np.mean([np.sum(w * np.clip(m + 0.5 * x, 0.5, 3.0)) for m in (1.0, 2.0)]))
+
+
+# --------------------------------------------------------------------------- validation
+@pytest.mark.parametrize(("field", "value"), [
+    ("main_flow", -1.0), ("main_flow", math.nan), ("main_flow", True),
+    ("ramp_flow", -5.0), ("ramp_flow", math.inf),
+    ("av_share", 1.5), ("av_share", -0.1),
+    ("duration_s", 0.0), ("duration_s", 601.0),
+    ("entry_length", 0.0), ("entry_length", 1e9),
+    ("ramp_length", 4.0),
+    ("exit_length", road.CONV_LENGTH),  # must lie beyond the convergence area
+    ("headway_means", ()), ("headway_means", (1.0, -2.0)), ("headway_means", 1.5),
+    ("headway_std", -0.1),
+    ("headway_clip", (3.0, 0.5)), ("headway_clip", (0.5,)), ("headway_clip", (0.0, 3.0)),
+])
+def test_a_bad_field_is_named_with_its_value(field, value):
+    good = {"main_flow": 800.0, "ramp_flow": 200.0, "av_share": 0.25}
+    with pytest.raises(ScenarioError, match=re.escape(f"'{field}'")) as err:
+        InflowDemand(**{**good, field: value})
+    assert repr(value) in str(err.value)
+
+
+def test_lists_from_files_become_tuples_and_defaults_are_documented_values():
+    d = InflowDemand(800, 200, 0.5, headway_means=[1.0, 2.0], headway_clip=[0.5, 3.0])
+    assert d.headway_means == (1.0, 2.0) and d.headway_clip == (0.5, 3.0)
+    assert (d.duration_s, d.entry_length, d.ramp_length, d.exit_length) == (120, 300, 150, 250)
+    assert d.exit_length > road.CONV_LENGTH
+    hash(d)  # frozen and hashable (cached figures key on it)
+
+
+def test_main_flow_at_capacity_has_no_steady_state():
+    at_capacity = dataclasses.replace(PRESET, main_flow=1400.0)  # valid field, no equilibrium
+    with pytest.raises(ScenarioError, match=r"'main_flow'.*capacity 1385\.\d veh/h"):
+        steady_state(at_capacity, np.random.default_rng(0))
+
+
+# --------------------------------------------------------------------------- presets
+def test_presets_and_their_demand_fraction():
+    assert {k: v.av_share for k, v in INFLOW_PRESETS.items()} == {
+        "inflow-10": 0.10, "inflow-25": 0.25, "inflow-33": 1.0 / 3.0, "inflow-100": 1.0}
+    assert (MAIN_FLOW, RAMP_FLOW) == (800.0, 200.0) and MAIN_FLOW == 4 * RAMP_FLOW
+    for d in INFLOW_PRESETS.values():
+        assert (d.main_flow, d.ramp_flow, d.duration_s) == (MAIN_FLOW, RAMP_FLOW, 120.0)
+        assert demand_fraction(d) <= 0.75
+    # hand figures: E[T] = 1.5188 s, capacity 1,385.1 veh/h, 1,000 / 1,385.1 = 0.7220
+    assert mean_headway(PRESET) == pytest.approx(_mean_headway_by_quadrature(), abs=1e-6)
+    assert mean_headway(PRESET) == pytest.approx(1.5188, abs=1e-4)
+    v = np.linspace(1e-3, V0 - 1e-9, 2_000_001)  # capacity by a dense grid, hand formula
+    grid_capacity = np.max(3600.0 * v / (_gap_by_hand(v, mean_headway(PRESET)) + L))
+    assert mix_capacity(PRESET) == pytest.approx(grid_capacity, rel=1e-6)
+    assert mix_capacity(PRESET) == pytest.approx(1385.1, abs=0.1)
+    assert demand_fraction(PRESET) == pytest.approx(1000.0 / 1385.1, abs=1e-4)
+    # the plan's 1,000 + 250 veh/h would be about 90% of it
+    assert demand_fraction(dataclasses.replace(PRESET, main_flow=1000.0, ramp_flow=250.0)) > 0.9
+
+
+def test_mix_capacity_is_the_capacity_of_a_lane_of_mixed_drivers():
+    """A lane of drivers with their own headways, all at speed v, each at its own equilibrium
+    gap: flow 3600 v / mean(gap_i + L); its maximum over v is mix_capacity."""
+    T = sample_headways(PRESET, 400_000, np.random.default_rng(1))
+    v = np.linspace(7.0, 9.0, 2001)
+    flow = [3600.0 * x / (np.mean(_gap_by_hand(x, T)) + L) for x in v]
+    assert max(flow) == pytest.approx(mix_capacity(PRESET), rel=2e-3)
+
+
+# --------------------------------------------------------------------------- arrivals
+def test_realised_flows_match_the_demand_over_seeds():
+    runs = [sample_arrivals(PRESET, np.random.default_rng(k)) for k in SEEDS]
+    for counts, flow in (([a.n_main for a in runs], MAIN_FLOW), ([a.n_ramp for a in runs],
+                                                                 RAMP_FLOW)):
+        expected = flow * PRESET.duration_s / 3600.0
+        se = math.sqrt(expected / len(runs))  # Poisson: variance = mean
+        assert abs(np.mean(counts) - expected) < 4.0 * se
+        assert np.var(counts) == pytest.approx(expected, rel=0.25)  # Poisson, not regular
+    for a in runs:
+        for t in (a.main_times, a.ramp_times):
+            assert np.all(np.diff(t) >= 0) and np.all((t >= 0) & (t < PRESET.duration_s))
+        assert len(a.main_headway) == a.n_main and len(a.ramp_headway) == a.n_ramp
+        assert a.ramp_is_av.dtype == bool and len(a.ramp_is_av) == a.n_ramp
+
+
+def test_av_count_by_hand():
+    assert av_count(0.1, 3) == 1  # 0.3 rounds to 0: at least one AV
+    assert av_count(0.1, 1) == 1 and av_count(0.25, 1) == 1
+    assert av_count(0.25, 8) == 2 and av_count(1 / 3, 6) == 2 and av_count(1 / 3, 7) == 2
+    assert av_count(0.25, 10) == 2  # 2.5: Python's rounding, halves to even
+    assert av_count(0.25, 14) == 4  # 3.5
+    assert av_count(1.0, 7) == 7 and av_count(0.0, 7) == 0 and av_count(0.5, 0) == 0
+    for share in (0.1, 0.25, 1 / 3, 0.7, 1.0):
+        counts = [av_count(share, n) for n in range(60)]
+        humans = [n - c for n, c in enumerate(counts)]
+        assert np.all(np.diff(counts) >= 0) and np.all(np.diff(humans) >= 0)
+
+
+@pytest.mark.parametrize("share", [0.0, 0.1, 0.25, 1.0 / 3.0, 1.0])
+def test_sampled_av_count_is_exact_and_positions_random(share):
+    small = InflowDemand(800.0, 120.0, share, duration_s=30.0)  # 1 ramp arrival on average
+    first_av = set()
+    for k in SEEDS:
+        a = sample_arrivals(small, np.random.default_rng(k))
+        assert int(a.ramp_is_av.sum()) == av_count(share, a.n_ramp)
+        if 0 < share < 1 and a.ramp_is_av.any():
+            first_av.add(int(np.argmax(a.ramp_is_av)))
+    if 0 < share < 1:
+        assert len(first_av) >= 3  # the AVs are not always the first arrivals
+
+
+def test_shares_see_the_same_traffic_and_nested_avs():
+    for k in range(50):
+        runs = [sample_arrivals(INFLOW_PRESETS[name], np.random.default_rng(k))
+                for name in ("inflow-10", "inflow-25", "inflow-33", "inflow-100")]
+        for a in runs[1:]:
+            assert np.array_equal(a.main_times, runs[0].main_times)
+            assert np.array_equal(a.ramp_headway, runs[0].ramp_headway)
+        for small, large in itertools.pairwise(runs):
+            assert not np.any(small.ramp_is_av & ~large.ramp_is_av)
+        assert runs[-1].ramp_is_av.all()
+
+
+def test_same_seed_same_arrays_different_seed_different():
+    a, b = (sample_arrivals(PRESET, np.random.default_rng(7)) for _ in range(2))
+    c = sample_arrivals(PRESET, np.random.default_rng(8))
+    for f in dataclasses.fields(a):
+        assert np.array_equal(getattr(a, f.name), getattr(b, f.name))
+    assert not np.array_equal(a.main_times, c.main_times)
+    s1, s2, s3 = (steady_state(PRESET, np.random.default_rng(k)) for k in (7, 7, 8))
+    assert all(np.array_equal(x, y) for x, y in zip(s1, s2, strict=True))
+    assert not np.array_equal(s1[0], s3[0])
+    with pytest.raises(ValueError, match="read-only"):
+        a.main_times[0] = 1.0
+
+
+# --------------------------------------------------------------------------- headways
+def test_headway_mix_is_an_even_mix_of_the_two_clipped_normals():
+    T = sample_headways(PRESET, 200_000, np.random.default_rng(3))
+    assert T.min() == 0.5 and T.max() == 3.0  # clipped, and the clip is reached
+    se = T.std() / math.sqrt(len(T))
+    assert abs(T.mean() - mean_headway(PRESET)) < 4 * se and abs(T.mean() - 1.5) < 0.03
+    # each fraction: hand value from the two components; 4 binomial standard errors (<= 0.0045)
+    tol = 4 * math.sqrt(0.25 / len(T))
+    assert abs(np.mean(T < 1.5) - 0.5) < tol  # 0.5 Phi(1) + 0.5 Phi(-1)
+    # 0.5 Phi(0) + 0.5 Phi(-2) = 0.2614: one N(1.5, 0.5^2) would give Phi(-1) = 0.159
+    assert abs(np.mean(T < 1.0) - (0.5 * 0.5 + 0.5 * _phi(-2.0))) < tol
+    assert abs(np.mean(T == 0.5) - 0.5 * (_phi(-1.0) + _phi(-3.0))) < tol  # 0.0800
+    assert abs(np.mean(T == 3.0) - 0.5 * (1 - _phi(2.0)) - 0.5 * (1 - _phi(4.0))) < tol
+    arrivals = np.concatenate([sample_arrivals(PRESET, np.random.default_rng(k)).main_headway
+                               for k in SEEDS])
+    assert arrivals.min() >= 0.5 and arrivals.max() <= 3.0
+    assert abs(arrivals.mean() - mean_headway(PRESET)) < 4 * arrivals.std() / math.sqrt(
+        len(arrivals))
+
+
+# --------------------------------------------------------------------------- steady state
+def test_equilibrium_speed_by_a_dense_grid():
+    v_e = equilibrium_speed(PRESET)
+    t_mean = mean_headway(PRESET)
+    assert float(equilibrium_flow(v_e, t_mean)) == pytest.approx(MAIN_FLOW, abs=1e-6)
+    v = np.linspace(8.0, V0 - 1e-6, 1_000_001)  # the free-flow branch: flow falls with v
+    flow = 3600.0 * v / (_gap_by_hand(v, t_mean) + L)
+    k = int(np.argmax(flow < MAIN_FLOW))  # first grid speed past the root
+    root = v[k - 1] + (v[k] - v[k - 1]) * (flow[k - 1] - MAIN_FLOW) / (flow[k - 1] - flow[k])
+    assert v_e == pytest.approx(root, abs=1e-7) and v_e == pytest.approx(11.4408, abs=1e-4)
+    assert equilibrium_speed(dataclasses.replace(PRESET, main_flow=0.0)) == V0
+
+
+def test_steady_state_is_a_fixed_point_at_the_demand():
+    v_e = equilibrium_speed(PRESET)
+    pitches = []
+    for k in SEEDS:
+        s, v, T = steady_state(PRESET, np.random.default_rng(k))
+        assert len(s) >= 2 and np.all(v == v_e) and T.min() >= 0.5 and T.max() <= 3.0
+        assert s.min() >= -PRESET.entry_length and s.max() < PRESET.exit_length
+        gap = np.diff(s) - L  # follower i (rear first) to its leader i + 1
+        assert np.all(gap > 0)  # no overlap
+        assert np.all(gap >= _gap_by_hand(v_e, T[:-1]) * (1 - 1e-12))  # own equilibrium gap
+        assert np.max(np.abs(idm_acceleration(v[:-1], gap, 0.0, T[:-1]))) < 1e-9
+        assert idm_acceleration(v_e, math.inf, 0.0, T[-1]) > 0  # the front one: free road
+        pitches.append(np.diff(s))
+    pitch = np.concatenate(pitches)
+    se = pitch.std() / math.sqrt(len(pitch))
+    assert abs(pitch.mean() - 3600.0 * v_e / MAIN_FLOW) < 4 * se  # 51.5 m between fronts
+    empty = steady_state(dataclasses.replace(PRESET, main_flow=0.0), np.random.default_rng(0))
+    assert all(len(x) == 0 for x in empty)
+
+
+# --------------------------------------------------------------------------- sizes
+def test_pool_covers_every_seed_and_the_road_capacity():
+    main_pool, ramp_pool = pool_size(PRESET)
+    assert (main_pool, ramp_pool) == (79, 22)
+    for k in SEEDS:
+        rng = np.random.default_rng(k)
+        n_initial = len(steady_state(PRESET, rng)[0])
+        a = sample_arrivals(PRESET, rng)
+        assert n_initial + a.n_main <= main_pool and a.n_ramp <= ramp_pool
+    # jam spacing 7 m: floor(550 / 7) + 1 = 79 on the main road, floor(250 / 7) + 1 = 36 on
+    # the ramp and its acceleration lane; the pool (101) binds for the presets
+    assert road_capacity(PRESET) == min(79 + 36, main_pool + ramp_pool) == 101
+    long = dataclasses.replace(PRESET, duration_s=600.0)
+    assert road_capacity(long) == 115 < sum(pool_size(long))
+    assert pool_size(InflowDemand(0.0, 0.0, 0.5)) == (0, 0)
+
+
+# --------------------------------------------------------------------------- entry
+def test_entry_rule_by_hand():
+    # equal speeds: s* = s0 + v T = 2 + 10 * 1.5 = 17 m
+    assert desired_gap(10.0, 10.0, 1.5) == pytest.approx(17.0)
+    assert entry_is_clear(17.0, 10.0, 10.0, 1.5) is True
+    assert entry_is_clear(16.99, 10.0, 10.0, 1.5) is False
+    # closing on a slower leader: + v dv / (2 sqrt(a b)) = 10 * 2 / (2 sqrt(3)) = 5.7735 m
+    assert desired_gap(10.0, 8.0, 1.5) == pytest.approx(17.0 + 10.0 / math.sqrt(3.0))
+    assert entry_is_clear(22.78, 10.0, 8.0, 1.5) and not entry_is_clear(22.77, 10.0, 8.0, 1.5)
+    # a much faster leader never asks for less than s0 = 2 m (the IDM's max(0, .))
+    assert desired_gap(10.0, 20.0, 0.5) == pytest.approx(S0)
+    assert entry_is_clear(2.0, 10.0, 20.0, 0.5) and not entry_is_clear(1.9, 10.0, 20.0, 0.5)
+    assert entry_is_clear(math.inf, 12.0, 0.0, 3.0)  # empty lane
+    assert entry_is_clear(0.0, 0.0, 0.0, 1.0) is False  # standstill still needs s0
+    ok = entry_is_clear(np.array([16.0, 18.0, math.inf]), 10.0, 10.0, 1.5)
+    assert ok.tolist() == [False, True, True]
+
+
+def test_import_is_light():
+    code = ("import sys, merge_marl.sim.inflow; "
+            "print(sorted(m for m in ('numba', 'scipy') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"
