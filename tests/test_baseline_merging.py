@@ -3,7 +3,7 @@ random-family seeds where the first release failed to merge (regression cases) a
 further seeds no fix was developed on (docs/baselines.md, "Second release").
 
 The fixes were developed on random-family seeds 0-599 and S1-S3 seeds 0-59; the fresh seeds
-7100-7199 were run first by this test, after the last fix (7000-7099, the test's seeds before
+7100-7299 were run first by this test (see :data:`FRESH`; 7000-7099, the test's seeds before
 the stopping rule's last change, are seen: docs/baselines.md).
 """
 
@@ -23,13 +23,20 @@ FIRST_RELEASE_UNMERGED = {
                39, 41, 43, 44, 45, 50, 52, 53],
     "pgame": [52, 70, 140, 172, 297, 350, 454, 580, 617, 639, 667, 834, 893, 895, 994],
 }
-FRESH = range(7100, 7200)
-#: Fresh-seed failures, found by this test's first run and then diagnosed (so the seed is no
-#: longer fresh): the acceptance is not met here, and the test pins exactly these, so a fix or a
-#: new failure both fail it. 7122: no AV collision; MV3 (omega 0.14) brakes at -6 m/s^2 to
-#: yield to the AV level with it 23 m before the merge point (the MV model's projected leader),
-#: and MV2, 0.55 s behind it, rear-ends it (docs/baselines.md, "Not fixed").
-KNOWN_FRESH_FAILURES = {"pgame": {"collisions": [7122], "unmerged": [7122]}}
+#: 7100-7199: run first by this test after the last baseline fix; its one failure (PGame 7122:
+#: an MV yielding to the AV level with it stopped dead, and the MV behind rear-ended it) was
+#: diagnosed there and fixed in the MV model (a yielding MV follows the projected AV only once
+#: it is ahead of its front bumper). 7200-7299: run first after that fix, so no fix of the
+#: baselines or of the MV model was developed on them.
+FRESH = range(7100, 7300)
+#: Fresh-seed failures found by this test's first run on them, diagnosed afterwards (so no
+#: longer fresh): the acceptance is not met there, and the test pins exactly these, so a fix or
+#: a new failure both fail it. PGame 7209 and 7232: no collision; the AV stops in the
+#: convergence area level with a creeping MV that yields to it, PGame's gap term
+#: ``5 mean(1 / (gap + 1e-4))`` of the overlap it cannot avoid puts every joint choice above
+#: the 1000 of its brake fallback, and the MVs behind then wait for the stopped AV
+#: (docs/baselines.md, "Not fixed").
+KNOWN_FRESH_FAILURES = {"pgame": {"unmerged": [7209, 7232]}}
 
 
 @pytest.fixture(scope="module")

@@ -51,6 +51,15 @@ def _clip(a):
     return min(max(a, A_LO), A_HI)
 
 
+def _ease_off(s_mv, v_mv, s_av, v_av, T_game=1.5):
+    """A yielding (lagged) MV whose projected AV is not ahead of its front bumper: arrive at the
+    merge point (s = 0) ``T_game`` after the AV with a constant acceleration,
+    ``2 (d - v t) / t^2`` with ``d = -s_mv`` and ``t = -s_av / v_av + T_game``, at most 0 (IDM's
+    own term behind a negative gap is far below it)."""
+    t = -s_av / v_av + T_game
+    return min(2.0 * (-s_mv - v_mv * t) / (t * t), 0.0)
+
+
 def test_idm_formula_hand_computed():
     p = IDMParams()
     # v = 10, v0 = 12, gap 20 m, closing at 2 m/s, T = 1.5
@@ -123,9 +132,12 @@ def test_game_rule_is_the_best_response_to_merge():
         elif yielding:
             kind = "yield"
             assert acc <= _clip(a_real) + 1e-12  # min(real leader, virtual leader)
-            if v_av >= v_mv:  # the AV (a_av = 0) is no slower: its CAH term is 0
-                a_virtual = _acc_cah_zero(_idm(v_mv, max(s_av - s_mv - LENGTH, 0.1),
-                                               v_mv - v_av, T))
+            if s_av - s_mv < LENGTH:  # level (overlapping): no leader, the ease-off law
+                a_virtual = _ease_off(s_mv, v_mv, s_av, v_av)
+                assert acc == pytest.approx(_clip(min(a_real, a_virtual)), rel=1e-12,
+                                            abs=1e-12)
+            elif v_av >= v_mv:  # the AV (a_av = 0) is no slower: its CAH term is 0
+                a_virtual = _acc_cah_zero(_idm(v_mv, s_av - s_mv - LENGTH, v_mv - v_av, T))
                 assert acc == pytest.approx(_clip(min(a_real, a_virtual)), rel=1e-12,
                                             abs=1e-12)
         else:
@@ -148,6 +160,29 @@ def test_gap_acceptance_rule():
         else:  # no real leader: free road with the boosted desired speed
             expected = min(_idm(v, T=T, v0=V0 + BOOST), A_MAX)
         assert acc == pytest.approx(expected, rel=1e-12)
+
+
+def test_yield_to_a_level_av_eases_off_instead_of_braking_fully():
+    """PGame's seed 7122 (docs/baselines.md): a conservative MV (T = 2.2 s, omega 0.15) at
+    -24.9 m, 6.1 m/s, the AV level with it (centre 2.6 m ahead, the bodies overlap) at -22.3 m,
+    9.95 m/s. Its IDM term behind that 'leader' (gap -2.4 m, floored at 0.1 m) is -6 m/s^2 after
+    clipping: it stopped dead on the main road. Now the ease-off law: t = 22.3 / 9.95 + 1.5 =
+    3.7412 s, 2 (24.9 - 6.1 t) / t^2 = 2 (24.9 - 22.821) / 13.997 = +0.2970 > 0, so 0: it
+    coasts."""
+    obs = _mv_obs(s=-24.9, v=6.1, av_s=-22.3, av_v=9.95, av_signal=1)
+    acc, reactive, yielding = mv_acceleration(obs, 2.2, 0.15, rule="gap")
+    assert reactive and not yielding  # plain gap acceptance: a level AV is no accepted gap
+    acc, reactive, yielding = mv_acceleration(obs, 2.2, 0.15)
+    assert reactive and yielding
+    t = 22.3 / 9.95 + 1.5
+    assert t == pytest.approx(3.7412, abs=1e-4)
+    assert 2.0 * (24.9 - 6.1 * t) / t**2 == pytest.approx(0.2970, abs=1e-4)
+    assert _idm(6.1, 0.1, 6.1 - 9.95, 2.2) < A_LO  # what following the overlapping AV asked
+    assert acc == 0.0
+    # the first release's instant driver (no lag) still brakes behind it
+    acc_instant, _, _ = mv_acceleration(obs, 2.2, 0.15, IDMParams(reaction_delay=0.0,
+                                                                  response_lag=0.0))
+    assert acc_instant == A_LO
 
 
 # --------------------------------------------------------------------------- with a real leader

@@ -18,8 +18,9 @@ is the one immediately behind the AV in arrival order). It then decides each ste
   (bumper to bumper).
 
 Yield: the AV's projected position becomes a virtual leader, ``a = min(IDM(real), ACC(AV))``;
-while that projected position is still *behind* the MV (a faster AV that will arrive first),
-there is no leader to follow: the lagged (human) driver eases off with the paper's law toward
+while that projected position is not yet *ahead* of the MV (behind it: a faster AV that will
+arrive first; or level with it, the two bodies overlapping, a negative bumper gap), there is
+no leader to follow: the lagged (human) driver eases off with the paper's law toward
 arriving ``T`` after the AV, ``min(max(2 (d - v t) / t^2, IDM(AV)), 0)`` with ``t = t_AV + T``
 (the instant driver of the first release, ``response_lag = 0``, brakes behind it);
 where ACC is IDM blended with the constant-acceleration heuristic (Treiber & Kesting's ACC model):
@@ -92,7 +93,7 @@ class IDMParams:
 
     @property
     def ease_off(self) -> bool:
-        """Whether a yielding MV whose (projected) AV is still behind it eases off toward
+        """Whether a yielding MV whose (projected) AV is not yet ahead of it eases off toward
         arriving ``T`` after the AV instead of following it as an IDM leader: part of the
         human response (on with a response lag; ``response_lag = 0`` is the first release's
         instant driver exactly, which brakes behind that virtual leader)."""
@@ -245,10 +246,12 @@ def reactive_idm(obs, headway, omega, prm, game, accel, reactive, yielding, last
             if yields:
                 a_virtual = _idm(v, av_gap, v - av_v, True, hw, s0, a_max, b, delta, v0,
                                  min_gap)
-                if ease_off and av_s < s:
-                    # the AV is still behind the MV (projected): a leader behind is no IDM
-                    # leader; the MV eases off to reach the conflict point T after the AV (the
-                    # paper's mean-acceleration law), never braking harder than IDM would
+                if ease_off and av_gap < 0.0:
+                    # the projected AV is not ahead of the MV's front bumper (behind it, or
+                    # level and overlapping): no IDM leader, whose gap would be negative (IDM
+                    # then brakes fully: an MV level with an AV 20 m up the ramp stopped dead);
+                    # the MV eases off to reach the conflict point T after the AV (the paper's
+                    # mean-acceleration law), never braking harder than IDM would
                     t_after = max(t_av + T, t_min)
                     law = 2.0 * (d_mv - vm * t_after) / (t_after * t_after)
                     a_virtual = min(max(law, a_virtual), 0.0)
