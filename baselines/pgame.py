@@ -26,7 +26,10 @@ Formulation as in docs/spec.md section 8:
   its self cost plus the shared pairwise cost); the global argmin over all joint pairs,
   vectorised in NumPy, is a pure Nash equilibrium;
 * control: the AV profile's acceleration at the next sample (``t = Ts``), no MPC smoothing;
-  brake at -2 m/s^2 if the minimum potential exceeds 1000.
+  brake at -2 m/s^2 when every joint choice overlaps (the published "potential exceeds 1000",
+  read by what its 1000 stands for; the second release's, docs/baselines.md: the potential's
+  value also exceeds 1000 whenever the MV's best profile is slow, its efficiency cost
+  ``10 (12 - v)^2``, and an overlap every pair shares is not counted, :func:`pairwise_terms`).
 
 Chosen numbers: 21 terminal speeds, time samples every ``Ts`` (41 samples), re-plan every
 ``decision_every = 2`` steps (5 Hz; in between the profile's acceleration at the matching time is
@@ -95,16 +98,21 @@ def self_cost(v: np.ndarray, jerk: np.ndarray, w_jerk: float, w_eff: float,
     return w_jerk * np.mean(jerk * jerk, axis=-1) + w_eff * np.mean((v - v_des) ** 2, axis=-1)
 
 
-def pairwise_cost(s_a: np.ndarray, s_b: np.ndarray, zone: float = 10.0,
-                  v_a: np.ndarray | None = None, v_b: np.ndarray | None = None,
-                  ramp_end: float | None = None) -> np.ndarray:
-    """``(n_a, n_b)`` pairwise cost of every pair of position profiles (rows of ``s_a``,
-    ``s_b``): ``5 mean(1 / (gap + 1e-4))`` over in-zone samples + 1000 on overlap.
+def pairwise_terms(s_a: np.ndarray, s_b: np.ndarray, zone: float = 10.0,
+                   v_a: np.ndarray | None = None, v_b: np.ndarray | None = None,
+                   ramp_end: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The two parts of :func:`pairwise_cost`, each ``(n_a, n_b)`` over every pair of position
+    profiles (rows of ``s_a``, ``s_b``): the gap term ``5 mean(1 / (gap + 1e-4))`` over in-zone
+    samples and the *overlap* indicator (bool).
 
-    Without speeds, *overlap* is a negative bumper gap. With the speed profiles ``v_a`` (the
-    AV's) and ``v_b``, it is a gap the lane change cannot use: closer than the lateral gate's
-    margin (:func:`merge_marl.baselines.base.lateral_margin`, ``s0 + 0.5 v_a`` with the MV
-    ahead, ``s0 + 0.8 v_b`` with it behind).
+    Without speeds, overlap is a negative bumper gap. With the speed profiles ``v_a`` (the AV's)
+    and ``v_b``, it is a gap the lane change cannot use: closer than the lateral gate's margin
+    (:func:`merge_marl.baselines.base.lateral_margin`, ``s0 + 0.5 v_a`` with the MV ahead,
+    ``s0 + 0.8 v_b`` with it behind). The overlap that *every* pair has in the first samples
+    (the state now, and what no profile can change yet) is not counted unless it lasts the
+    whole horizon: it decides nothing between the joint choices, and counted it put every pair
+    over the brake rule's threshold (an AV stopped 1.9 m ahead of a stopped MV was held still
+    for good).
 
     A sample counts where both are in the conflict zone (``s >= -zone``); with ``ramp_end``
     (m, the merge point 0 for the AV), only where the first player (the AV) has reached it: on
@@ -121,8 +129,22 @@ def pairwise_cost(s_a: np.ndarray, s_b: np.ndarray, zone: float = 10.0,
         blocked = raw < 0.0
     else:
         blocked = raw < lateral_margin(sb >= sa, v_a[:, None, :], v_b[None, :, :])
-    overlap = np.any(in_zone & blocked, axis=-1)
-    return 5.0 * np.mean(inv, axis=-1) + 1000.0 * overlap
+    conflict = in_zone & blocked
+    # the leading run of samples at which every pair conflicts (none at all if that run is
+    # the whole horizon: then no joint choice escapes the overlap, and it must count)
+    shared = np.logical_and.accumulate(conflict.all(axis=(0, 1)))
+    if shared.all():
+        shared[:] = False
+    return 5.0 * np.mean(inv, axis=-1), np.any(conflict & ~shared, axis=-1)
+
+
+def pairwise_cost(s_a: np.ndarray, s_b: np.ndarray, zone: float = 10.0,
+                  v_a: np.ndarray | None = None, v_b: np.ndarray | None = None,
+                  ramp_end: float | None = None) -> np.ndarray:
+    """``(n_a, n_b)`` pairwise cost of every pair of position profiles: the gap term plus
+    ``1000`` on overlap (:func:`pairwise_terms`, which defines both)."""
+    gap_term, overlap = pairwise_terms(s_a, s_b, zone, v_a, v_b, ramp_end)
+    return gap_term + 1000.0 * overlap
 
 
 def potential(J_av: np.ndarray, J_mv: np.ndarray, P: np.ndarray) -> np.ndarray:
@@ -146,29 +168,37 @@ class PGamePolicy(BasePlanner):
         s_av, v_av, a_av, j_av = action_set(o.s, o.v, o.a, -4.0, 2.5)
         J_av = self_cost(v_av, j_av, 1.0, 1.0, self.v_des)
         lead = self._mv_state(o, leader)
+        lead_overlap = np.zeros(len(J_av), dtype=bool)
         if lead is not None:
             t = np.arange(s_av.shape[1]) * road.TS
             s_lead = lead[0] + lead[1] * t
             # the leader is not a player: only the AV's rows change, exactness is kept
-            J_av = J_av + pairwise_cost(s_av, s_lead[None, :], v_a=v_av,
-                                        v_b=np.full((1, len(t)), lead[1]), ramp_end=0.0)[:, 0]
+            gap_term, overlap = pairwise_terms(s_av, s_lead[None, :], v_a=v_av,
+                                               v_b=np.full((1, len(t)), lead[1]), ramp_end=0.0)
+            J_av = J_av + gap_term[:, 0] + 1000.0 * overlap[:, 0]
+            lead_overlap = overlap[:, 0]
         mv = self._mv_state(o, opp)
         if mv is None:
             i = int(np.argmin(J_av))
-            phi = float(J_av[i])
+            free = ~lead_overlap
             decision = {"decision": "merge", "opponent": None}
         else:
             s_mv, v_mv, _, j_mv = action_set(*mv, road.A_MIN, road.A_MAX)
             J_mv = self_cost(v_mv, j_mv, 1.0, 10.0, 12.0)
-            Phi = potential(J_av, J_mv, pairwise_cost(s_av, s_mv, v_a=v_av, v_b=v_mv,
-                                                           ramp_end=0.0))
+            gap_term, overlap = pairwise_terms(s_av, s_mv, v_a=v_av, v_b=v_mv, ramp_end=0.0)
+            Phi = potential(J_av, J_mv, gap_term + 1000.0 * overlap)
             i, j = np.unravel_index(int(np.argmin(Phi)), Phi.shape)
             phi = float(Phi[i, j])
+            free = ~overlap & ~lead_overlap[:, None]
             point = float(conflict_point(o.s))
             first = bool(_arrival(s_av[i], point) <= _arrival(s_mv[j], point))
             decision = {"decision": "merge" if first else "yield", "opponent": f"mv_{opp}",
                         "potential": phi}
-        if phi > 1000.0:
+        # the brake rule ("the potential exceeds 1000") is read as its 1000 means: no joint
+        # choice free of overlap. The potential's own value also exceeds 1000 when a slow MV's
+        # efficiency cost does (10 (12 - v)^2 > 1000 below 2 m/s), which held a stopped AV
+        # still beside stopped MVs for good
+        if not free.any():
             decision["decision"] = "brake"
             return np.full(1, -2.0), decision
         return a_av[i, 1:1 + self.decision_every].copy(), decision

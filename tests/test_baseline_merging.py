@@ -3,7 +3,7 @@ random-family seeds where the first release failed to merge (regression cases) a
 further seeds no fix was developed on (docs/baselines.md, "Second release").
 
 The fixes were developed on random-family seeds 0-599 and S1-S3 seeds 0-59; the fresh seeds
-7100-7299 were run first by this test (see :data:`FRESH`; 7000-7099, the test's seeds before
+7100-7399 were run first by this test (see :data:`FRESH`; 7000-7099, the test's seeds before
 the stopping rule's last change, are seen: docs/baselines.md).
 """
 
@@ -23,20 +23,12 @@ FIRST_RELEASE_UNMERGED = {
                39, 41, 43, 44, 45, 50, 52, 53],
     "pgame": [52, 70, 140, 172, 297, 350, 454, 580, 617, 639, 667, 834, 893, 895, 994],
 }
-#: 7100-7199: run first by this test after the last baseline fix; its one failure (PGame 7122:
-#: an MV yielding to the AV level with it stopped dead, and the MV behind rear-ended it) was
-#: diagnosed there and fixed in the MV model (a yielding MV follows the projected AV only once
-#: it is ahead of its front bumper). 7200-7299: run first after that fix, so no fix of the
-#: baselines or of the MV model was developed on them.
-FRESH = range(7100, 7300)
-#: Fresh-seed failures found by this test's first run on them, diagnosed afterwards (so no
-#: longer fresh): the acceptance is not met there, and the test pins exactly these, so a fix or
-#: a new failure both fail it. PGame 7209 and 7232: no collision; the AV stops in the
-#: convergence area level with a creeping MV that yields to it, PGame's gap term
-#: ``5 mean(1 / (gap + 1e-4))`` of the overlap it cannot avoid puts every joint choice above
-#: the 1000 of its brake fallback, and the MVs behind then wait for the stopped AV
-#: (docs/baselines.md, "Not fixed").
-KNOWN_FRESH_FAILURES = {"pgame": {"unmerged": [7209, 7232]}}
+#: Fresh seeds, each block run first by this test after the change named: 7100-7199 after the
+#: last baseline fix of the first pass (its one failure, PGame 7122, an MV that stopped dead for
+#: an AV level with it, was then fixed in the MV model); 7200-7299 after that fix (its two
+#: failures, PGame 7209 and 7232, a deadlock at the merge point, were then fixed in PGame's
+#: brake rule); 7300-7399 after that. The diagnosed seeds stay in, as regression cases.
+FRESH = range(7100, 7400)
 
 
 @pytest.fixture(scope="module")
@@ -65,6 +57,4 @@ def test_merges_where_the_first_release_did_not(rows, name):
 @pytest.mark.parametrize("name", sorted(FIRST_RELEASE_UNMERGED))
 def test_merges_on_fresh_seeds(rows, name):
     bad = _bad(rows, name, FRESH)
-    want = {"errors": [], "unmerged": [], "collisions": [], "solver_failures": []}
-    want.update(KNOWN_FRESH_FAILURES.get(name, {}))
-    assert bad == want
+    assert bad == {"errors": [], "unmerged": [], "collisions": [], "solver_failures": []}

@@ -11,6 +11,7 @@ import merge_marl
 from merge_marl.baselines.pgame import (
     action_set,
     pairwise_cost,
+    pairwise_terms,
     potential,
     quartic_profiles,
     self_cost,
@@ -139,6 +140,41 @@ def test_pairwise_cost_with_lane_change_margins_and_the_ramp_by_hand():
     ramp, mv = np.array([[-3.0, -2.0]]), np.array([[-3.0, -2.0]])
     assert pairwise_cost(ramp, mv)[0, 0] > 1000.0
     assert pairwise_cost(ramp, mv, ramp_end=0.0)[0, 0] == 0.0
+
+
+def test_pairwise_terms_do_not_count_an_overlap_every_pair_shares():
+    # AV stopped at 2 m, an MV stopped 6.5 m behind it (bumper gap 1.5 m < the 2 m the lane
+    # change needs behind a stopped MV). AV profiles: stay, or move 0.5 m per sample; the MV
+    # stays. Sample 0 (gap 1.5) is blocked for both pairs: shared, not counted. Staying keeps
+    # the gap at 1.5 m (blocked at samples 1, 2: overlap); moving gives 2.0, 2.5 m (free)
+    sa = np.array([[2.0, 2.0, 2.0], [2.0, 2.5, 3.0]])
+    va = np.array([[0.0, 0.0, 0.0], [5.0, 5.0, 5.0]])
+    sb, vb = np.full((1, 3), -4.5), np.zeros((1, 3))
+    gap_term, overlap = pairwise_terms(sa, sb, v_a=va, v_b=vb, ramp_end=0.0)
+    assert overlap[:, 0].tolist() == [True, False]
+    assert gap_term[1, 0] == pytest.approx(5.0 * (1 / 1.5001 + 1 / 2.0001 + 1 / 2.5001) / 3)
+    assert pairwise_cost(sa, sb, v_a=va, v_b=vb, ramp_end=0.0)[1, 0] == pytest.approx(
+        gap_term[1, 0])
+    # one profile blocked throughout: no joint choice escapes, so the overlap counts
+    assert pairwise_terms(sa[:1], sb, v_a=va[:1], v_b=vb, ramp_end=0.0)[1].all()
+    # shared blocked samples after a free one are not the leading run: they count
+    sa2 = np.array([[2.0, 3.0, 2.0], [2.0, 3.0, 2.0]])
+    assert pairwise_terms(sa2, sb, v_a=va, v_b=vb, ramp_end=0.0)[1].all()
+
+
+def test_pgame_brakes_only_when_every_joint_choice_overlaps():
+    """Seed 7209's end state (docs/baselines.md): the AV stopped 2.6 m into the convergence
+    area, its opponent stopped 1.9 m behind it. Every joint potential exceeds 1000 (the slow
+    MV's efficiency cost 10 (12 - v)^2 alone is about 1,440 for its best profiles), which the
+    published rule read as 'brake': the AV stood still for good. Pulling forward frees the
+    gap, so PGame does."""
+    p = make_policy("pgame")
+    p.reset("av_0", 0)
+    a = p.act(_av_obs(2.6, 0.0, [(1, -4.3, 0.0)], conv=97.4))
+    d = p.last_decision
+    assert d["opponent"] == "mv_1" and d["decision"] != "brake"
+    assert d["potential"] > 1000.0
+    assert a[0] > 0.0
 
 
 def test_lateral_margin_by_hand():
