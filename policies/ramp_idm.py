@@ -1,0 +1,127 @@
+"""A human ramp driver: IDM on the ramp and in the convergence area, gap acceptance to merge.
+
+The built-in human driver of a ramp vehicle (docs/spec.md section 13, policy ``ramp-idm``): the
+reference "what a human would do" in the AV's place, and the driver of the human ramp vehicles
+of the mixed-autonomy plan. It plugs into the AV slot through the same policy interface as every
+planner and reads only the AV observation (:mod:`merge_marl.sim.observation`).
+
+* **Longitudinal**: IDM (:func:`merge_marl.sim.idm.idm_acceleration`, the section-6 parameters,
+  its own time headway) to the nearest vehicle ahead: on the ramp and in the convergence area,
+  the end of the convergence area is a stopped virtual leader
+  (:func:`merge_marl.sim.gap_acceptance.lane_end_gap`), so a driver that finds no acceptable gap
+  stops short of it and waits; once the lateral move has started, the main-lane vehicle ahead
+  (the nearer of the two binds). After the merge, IDM to the main-lane leader.
+* **Lateral**: in the convergence area, the driver starts its lane change when the gap beside
+  it passes the critical-gap test on both sides
+  (:func:`merge_marl.sim.gap_acceptance.accepts_gap`, its own lead and lag critical time gaps
+  drawn once per episode with :func:`~merge_marl.sim.gap_acceptance.sample_critical_gaps`), and
+  moves at ``LATERAL_SPEED`` = 1.2 m/s (as EGT: exiD car merges peak at 1.0-1.35 m/s) to the main
+  lane's centre (the env counts the merge from half a lane); a started move is not aborted.
+* **Human timing**: it acts on what it perceived ``reaction_delay`` (0.5 s) ago and its applied
+  acceleration follows the command through the MV model's response lag (0.3 s,
+  :func:`merge_marl.sim.idm.lag_step`, the same recursion and emergency bypass).
+
+Ids in the observation are MV indices; "ahead" and "behind" are by position along the main road
+(the ramp vehicle's ``s`` is its projected position).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from merge_marl.sim import road
+from merge_marl.sim.delay import DelayLine
+from merge_marl.sim.gap_acceptance import (
+    CriticalGap,
+    accepts_gap,
+    lane_end_gap,
+    sample_critical_gaps,
+)
+from merge_marl.sim.idm import IDMParams, idm_acceleration, lag_step
+from merge_marl.sim.observation import AV_EGO_FIELDS, AV_SLOT_FIELDS, AV_SLOTS
+
+#: Lateral speed of the lane change (m/s).
+LATERAL_SPEED = 1.2
+_EGO = len(AV_EGO_FIELDS)
+_SLOT = len(AV_SLOT_FIELDS)
+
+
+def neighbours(obs: np.ndarray) -> tuple[float, float, float, float]:
+    """``(lead_s, lead_v, lag_s, lag_v)``: the nearest observed MV at or ahead of the ramp
+    vehicle's position and the nearest behind it (NaN for none), from an AV observation."""
+    s = float(obs[0])
+    slots = np.asarray(obs[_EGO:_EGO + _SLOT * AV_SLOTS], dtype=np.float64).reshape(AV_SLOTS,
+                                                                                   _SLOT)
+    present = slots[:, 0] > 0.5
+    ms, mv = slots[present, 2], slots[present, 3]
+    ahead, behind = ms >= s, ms < s
+    lead = int(np.argmin(np.where(ahead, ms, np.inf))) if ahead.any() else -1
+    lag = int(np.argmax(np.where(behind, ms, -np.inf))) if behind.any() else -1
+    nan = math.nan
+    return ((float(ms[lead]), float(mv[lead])) if lead >= 0 else (nan, nan)) + \
+        ((float(ms[lag]), float(mv[lag])) if lag >= 0 else (nan, nan))
+
+
+class RampIDMPolicy:
+    """Human ramp driver: IDM plus a critical-gap lane change (module docstring)."""
+
+    role = "av"
+    description = ("human ramp driver: IDM, lane change when its critical lead and lag gaps "
+                   "are met (per-driver, log-normal), waits at the end of the convergence area")
+
+    def __init__(self, headway: float = 1.5, critical: CriticalGap | None = None,
+                 params: IDMParams | None = None) -> None:
+        """``headway``: IDM time headway (s); ``critical``: fixed critical gaps (None: drawn
+        per episode from the reset seed); ``params``: IDM, reaction delay and response lag."""
+        if not (isinstance(headway, int | float) and math.isfinite(headway) and headway > 0):
+            raise ValueError(f"headway must be a positive number of seconds, got {headway!r}")
+        self.headway = float(headway)
+        self.params = IDMParams() if params is None else params
+        self.fixed_critical = critical
+        self.critical = critical or CriticalGap()
+        self._delay = DelayLine(self.params.delay_steps)
+        self._applied = np.zeros((1, 1))
+        self._lagged = np.zeros(1, dtype=bool)
+        self._changing = False
+        self.last_decision: dict = {}
+
+    def reset(self, agent: str, seed: int | None = None) -> None:
+        if self.fixed_critical is None:
+            lead, lag = sample_critical_gaps(1, np.random.default_rng(seed))
+            self.critical = CriticalGap(float(lead[0]), float(lag[0]))
+        self._delay.reset()
+        self._applied[:] = 0.0
+        self._lagged[:] = False
+        self._changing = False
+        self.last_decision = {}
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        o = self._delay.push(np.asarray(obs, dtype=np.float64))
+        s, v, merged = float(o[0]), float(o[1]), bool(o[5] > 0.5)
+        conv_end = s + float(o[4])
+        lead_s, lead_v, lag_s, lag_v = neighbours(o)
+        in_conv = s >= 0.0 and not merged
+        if in_conv and not self._changing:
+            self._changing = bool(accepts_gap(s, v, lead_s, lead_v, lag_s, lag_v,
+                                              self.critical))
+        gaps = []  # (bumper gap, leader speed) of everything this driver follows
+        if not math.isnan(lead_s) and (merged or self._changing):
+            gaps.append((lead_s - s - road.VEHICLE_LENGTH, lead_v))
+        if not merged:
+            gaps.append((lane_end_gap(s, conv_end), 0.0))
+        if gaps:
+            cmd = min(idm_acceleration(v, g, v - lv, self.headway, self.params)
+                      for g, lv in gaps)
+        else:
+            cmd = idm_acceleration(v, math.inf, 0.0, self.headway, self.params)
+        cmd = min(max(cmd, road.A_MIN), road.A_MAX)
+        lag_step(self._applied, np.array([[cmd]]), self.params.lag_gain,
+                 self.params.emergency_decel, self._lagged)
+        self._lagged[:] = self.params.response_lag > 0
+        # a started lane change runs on to the main lane's centre (merged from half a lane)
+        lateral = LATERAL_SPEED if self._changing and float(o[3]) < road.LANE_WIDTH else 0.0
+        self.last_decision = {"decision": "merge" if self._changing or merged else "wait",
+                              "critical_gap": [self.critical.lead_s, self.critical.lag_s]}
+        return np.array([self._applied[0, 0], lateral], dtype=np.float32)

@@ -1,0 +1,101 @@
+"""The human ramp driver ``ramp-idm``: registered, its decisions by hand, and how it drives."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import merge_marl
+from merge_marl.policies.ramp_idm import LATERAL_SPEED, RampIDMPolicy, neighbours
+from merge_marl.sim.gap_acceptance import CriticalGap
+from merge_marl.sim.observation import AV_OBS_DIM
+from merge_marl.sim.road import LANE_WIDTH
+
+#: Fresh seeds for the driving test: ramp-idm was written against seeds 0-19 of each scenario.
+FRESH = range(8000, 8030)
+
+
+def _obs(s, v, mvs, conv_remaining):
+    """An AV observation: ego ``s, v``; ``mvs`` = [(id, s, v), ...] in the first slots."""
+    obs = np.zeros(AV_OBS_DIM, dtype=np.float32)
+    obs[:6] = [s, v, 0.0, 0.0, conv_remaining, 0.0]
+    for k, (i, ms, mv) in enumerate(mvs):
+        obs[6 + 5 * k: 11 + 5 * k] = [1.0, i, ms, mv, 0.0]
+    return obs
+
+
+def test_registered_and_validated():
+    assert "ramp-idm" in merge_marl.list_policies()
+    assert isinstance(merge_marl.make_policy("ramp-idm"), RampIDMPolicy)
+    with pytest.raises(ValueError, match="headway"):
+        RampIDMPolicy(headway=-1.0)
+
+
+def test_neighbours_by_position():
+    o = _obs(10.0, 8.0, [(2, 30.0, 9.0), (1, -5.0, 7.0), (0, 12.0, 6.0), (3, -40.0, 9.0)], 90.0)
+    assert neighbours(o) == (12.0, 6.0, -5.0, 7.0)
+    lead_s, _, lag_s, _ = neighbours(_obs(10.0, 8.0, [], 90.0))
+    assert math.isnan(lead_s) and math.isnan(lag_s)
+
+
+def test_lane_change_starts_only_when_both_gaps_pass():
+    """Critical gaps 1.0 s (lead) and 1.5 s (lag), the driver at 20 m doing 10 m/s. Lag MV at
+    10 m/s: it needs a bumper gap >= 15 m (and >= 2 m), i.e. its centre at most 20 - 5 - 15 = 0;
+    lead gap >= 10 m, the leader's centre at least 35 m."""
+    crit = CriticalGap(1.0, 1.5)
+    for lag_s, lead_s, expect in ((0.0, 35.0, True), (0.5, 35.0, False), (0.0, 34.5, False)):
+        p = RampIDMPolicy(critical=crit)
+        p.reset("av_0", 0)
+        a = p.act(_obs(20.0, 10.0, [(0, lag_s, 10.0), (1, lead_s, 10.0)], 80.0))
+        assert (a[1] == pytest.approx(LATERAL_SPEED)) == expect
+        assert p.last_decision["decision"] == ("merge" if expect else "wait")
+    # on the ramp (s < 0) there is no lane change, whatever the gap
+    p = RampIDMPolicy(critical=crit)
+    p.reset("av_0", 0)
+    assert p.act(_obs(-20.0, 10.0, [], 120.0))[1] == 0.0
+
+
+def test_waits_before_the_end_of_the_convergence_area():
+    """A dense platoon at 10 m/s, 12 m apart (time gaps of 0.7 s, below this driver's 1.6 s
+    critical lag gap), of plain gap-acceptance MVs (``rule="gap"``: they yield only to a ramp
+    vehicle already ``s0 + v T`` ahead, so they open no gap): the driver never finds one, stops
+    short of the end of the convergence area and waits; the env counts no failed merge."""
+    scenario = {"mv_distances": [150.0 - 12.0 * k for k in range(20)],
+                "mv_speeds": [10.0] * 20, "mv_headway_mean": [0.7] * 20,
+                "mv_headway_std": [0.0] * 20, "av_distance": 60.0, "av_speed": 10.0,
+                "duration_s": 40.0}
+    ep = merge_marl.run_episode(scenario, RampIDMPolicy(critical=CriticalGap(1.2, 1.6)), 0,
+                                mv_kwargs={"rule": "gap"})
+    m, tr = ep.metrics, ep.trajectory
+    assert not m["merge_failed"] and not m["collision"]
+    s_end, v_end = tr.s[-1, 0], tr.v[-1, 0]
+    assert 95.0 <= s_end < tr.conv_length and v_end < 0.1
+
+
+def test_critical_gaps_are_drawn_per_episode_from_the_seed():
+    a, b = RampIDMPolicy(), RampIDMPolicy()
+    a.reset("av_0", 7)
+    b.reset("av_0", 7)
+    assert a.critical == b.critical
+    b.reset("av_0", 8)
+    assert a.critical != b.critical
+    fixed = RampIDMPolicy(critical=CriticalGap(1.1, 1.4))
+    fixed.reset("av_0", 7)
+    assert fixed.critical == CriticalGap(1.1, 1.4)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["S1", "S2", "S3", "random"])
+def test_drives_safely_on_fresh_seeds(scenario):
+    """0 collisions and never a failed merge (it merges, or waits at the end of the
+    convergence area) on seeds it was not written against; the lane change runs at 1.2 m/s."""
+    for seed in FRESH:
+        ep = merge_marl.run_episode(scenario, "ramp-idm", seed)
+        m = ep.metrics
+        assert not m["collision"] and not m["merge_failed"], (scenario, seed)
+        if m["merged"] and math.isfinite(m["lane_change_s"]):
+            assert m["lane_change_s"] == pytest.approx(LANE_WIDTH / LATERAL_SPEED, abs=0.11)
+        elif m["merged"]:  # the episode ended during the move
+            assert ep.trajectory.t[-1] - m["merge_time"] < LANE_WIDTH / LATERAL_SPEED
