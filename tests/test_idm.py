@@ -365,3 +365,21 @@ def test_equilibrium_flow_and_lane_capacity_by_hand():
     assert lane_capacity(1.0, p)[0] > cap > lane_capacity(2.0, p)[0]
     with pytest.raises(ValueError, match="headway"):
         lane_capacity(0.0, p)
+
+
+def test_desired_and_equilibrium_gap_agree_with_the_compiled_idm():
+    """``sim.idm.desired_gap`` is the ``s*`` inside the compiled IDM, and at the
+    ``equilibrium_gap`` a driver behind a leader at its own speed does not accelerate."""
+    from merge_marl.sim.idm import desired_gap, equilibrium_gap
+
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        v, v_lead, T = rng.uniform(0, 11.9), rng.uniform(0, 14), rng.uniform(0.5, 3)
+        gap = rng.uniform(1, 80)
+        free = A_MAX * (1 - (v / V0) ** 4)
+        expect = free - A_MAX * (desired_gap(v, v_lead, T) / gap) ** 2
+        assert idm_acceleration(v, gap, v - v_lead, T) == pytest.approx(expect, abs=1e-12)
+        assert idm_acceleration(v, float(equilibrium_gap(v, T)), 0.0, T) == pytest.approx(
+            0.0, abs=1e-12)
+    # by hand: 10 m/s behind a leader at 8 m/s, T = 1.5 s: 2 + 15 + 20 / (2 sqrt 3) = 22.7735
+    assert desired_gap(10.0, 8.0, 1.5) == pytest.approx(22.7735, abs=1e-4)
