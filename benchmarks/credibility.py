@@ -24,7 +24,7 @@ import numpy as np
 
 from merge_marl.eval.runner import default_workers, make_tasks, run_sweep
 
-PLANNERS = ("egt", "ne-mpc", "se-mpc", "pgame", "ppo")
+PLANNERS = ("egt", "ne-mpc", "se-mpc", "pgame", "ppo", "ramp-idm")
 SCENARIOS = ("S1", "S2", "S3", "random")
 FIXED_GAP = {"S1": "mv_1", "S2": "mv_2", "S3": ""}
 QUANTILED = ("max_jerk_mv", "min_accel_av", "min_speed_av", "lane_change_s", "mean_ttc",
