@@ -1,6 +1,6 @@
 """The credibility numbers: how every AV planner drives, and the EGT case study, on fresh seeds.
 
-    python benchmarks/credibility.py                       # 40 seeds x 4 planners x 4 scenarios
+    python benchmarks/credibility.py                       # 40 seeds x 6 policies x 4 scenarios
     python benchmarks/credibility.py --seeds 10 --case-seeds 20 --out /tmp/cred.json
 
 Seeds start at ``--first-seed`` (default 3000) for the planner table and ``--case-first-seed``
