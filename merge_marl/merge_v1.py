@@ -12,7 +12,7 @@ env = merge_v1.parallel_env(scenario="S1")   # AEC: merge_v1.env(), merge_v1.raw
 | Actions | Continuous |
 | Parallel API | Yes |
 | Manual control | No |
-| Agents | `agents = ["av_0", "mv_0", ..., "mv_{n-1}"]` (S1-S3: n = 5) |
+| Agents | `["av_0", "mv_0", ..., "mv_{n-1}"]` (S1-S3: n = 5; `controlled` selects kinds) |
 | Number of agents | 1 + n (random family: 3..11; `possible_agents` holds the maximum) |
 | AV action | `Box([-6, -1.5], [3, 1.5], float32)`: [longitudinal accel. m/s^2, lateral speed m/s] |
 | MV action | `Box([-6], [3], float32)`: longitudinal acceleration m/s^2 |
@@ -23,9 +23,9 @@ env = merge_v1.parallel_env(scenario="S1")   # AEC: merge_v1.env(), merge_v1.raw
 
 One AV on a single-lane ramp merges into a single-lane main road carrying a platoon of MVs.
 The merge point is at `s = 0`; from there a 100 m convergence area lets the AV move laterally
-into the main lane. Every vehicle is an agent. Typically the AV is driven by a planner under test
-and the MVs by `merge_marl.policies.idm.IDMPolicy` (see `merge_marl.run_episode`), but any agent
-may be trained or scripted through this API.
+into the main lane. Every vehicle is an agent (by default: see `controlled`). Typically the AV
+is driven by a planner under test and the MVs by `merge_marl.policies.idm.IDMPolicy` (see
+`merge_marl.run_episode`), but any agent may be trained or scripted through this API.
 
 **Dynamics** (`merge_marl.sim.world`): double integrator, forward Euler, `Ts = 0.1 s`; speeds stay
 `>= 0`. MVs keep their lane. The AV moves laterally only in the convergence area and occupies the
@@ -56,7 +56,9 @@ continues the generator of the last seeded reset.
 ## Arguments
 
 ```python
-merge_v1.parallel_env(scenario="S1", max_cycles=300, render_mode=None, **overrides)
+merge_v1.parallel_env(scenario="S1", max_cycles=300, render_mode=None,
+                      controlled=("av", "mv"), av_policy=None, mv_policy="idm",
+                      mv_kwargs=None, **overrides)
 ```
 
 * `scenario`: a preset name (`"S1"`, `"S2"`, `"S3"`: the paper's Table II; `"random"`: a
@@ -66,6 +68,14 @@ merge_v1.parallel_env(scenario="S1", max_cycles=300, render_mode=None, **overrid
   Ts)`).
 * `render_mode`: `None`, `"rgb_array"` (a top-down frame as an `(H, W, 3)` uint8 array) or
   `"human"` (a window).
+* `controlled`: the vehicle kinds that are agents, `"av"` and/or `"mv"` (default both: every
+  vehicle is an agent). The others are driven inside the env by their built-in policies,
+  exactly as `merge_marl.run_episode` drives them (the same trajectories): each MV by its own
+  `mv_policy` (a registered name or a factory, built with its headway, the scenario's driver
+  fields and `mv_kwargs`), the AV by `av_policy` (a registered name or an instance, required
+  when the AV is not controlled, refused when it is); each is reset with the env's reset seed.
+  `possible_agents`, observations, rewards and infos hold the agents only; an action for a
+  built-in vehicle is an unknown agent key.
 * `**overrides`: scenario fields replaced for this env, validated like the rest, e.g.
   `duration_s=20`, `conv_length=80`, `mv_headway_mean=1.0` (one number: every MV). The fields
   `reaction_delay` (s, a whole number of steps, default 0.5), `mv_rule` (`"game"` or `"gap"`)
@@ -81,7 +91,9 @@ merge_v1.parallel_env(scenario="S1", max_cycles=300, render_mode=None, **overrid
   Yield/Accelerate decision is held at least the reaction time (hysteresis); their options
   `reaction_delay`, `mv_rule`, `response_lag` are scenario fields. The env's own dynamics,
   spaces and rewards are unchanged, but every trajectory with built-in drivers changes.
-  `response_lag=0` gives v0's drivers exactly.
+  `response_lag=0` gives v0's drivers exactly. A yielding lagged driver eases off while the AV
+  is behind it or level with it (it no longer brakes fully behind an overlapping AV). New
+  argument `controlled` (default: every vehicle an agent, as in v0).
 * v0 (merge-marl 0.1): first release: one AV, a platoon of IDM MVs, Table II presets and the
   random family.
 

@@ -22,6 +22,8 @@ from merge_marl.envs.actions import (
     MV_ACTION_LOW,
     clip_actions,
 )
+from merge_marl.envs.drivers import agent_kind, check_controlled, mv_factory
+from merge_marl.registry import Policy, make_policy
 from merge_marl.sim import road
 from merge_marl.sim.observation import (
     AV_OBS_DIM,
@@ -66,21 +68,45 @@ class MergeParallelEnv(ParallelEnv):
     }
 
     def __init__(self, scenario: str | AnyScenario | dict = "S1", max_cycles: int = 300,
-                 render_mode: str | None = None, **overrides: Any) -> None:
+                 render_mode: str | None = None, controlled: tuple[str, ...] = ("av", "mv"),
+                 av_policy: str | Policy | None = None, mv_policy: str | Any = "idm",
+                 mv_kwargs: dict | None = None, **overrides: Any) -> None:
         """``scenario``: a preset name (``S1``, ``S2``, ``S3``, ``random``), a ``.toml``/``.json``
         path, a mapping of fields or a scenario object; ``overrides`` replace scenario fields
-        (e.g. ``duration_s=20``); ``max_cycles`` caps the episode length in steps."""
+        (e.g. ``duration_s=20``); ``max_cycles`` caps the episode length in steps.
+
+        ``controlled``: the vehicle kinds that are agents (``"av"``, ``"mv"``; default both).
+        The others are driven inside the env by their built-in policies, exactly as
+        :func:`merge_marl.run_episode` drives them: MVs by one ``mv_policy`` each (a registered
+        name or a factory, built with their headway, the scenario's driver fields and
+        ``mv_kwargs``), the AV by ``av_policy`` (a registered name or an instance; required when
+        the AV is not controlled). Every built-in driver is reset with the env's reset seed."""
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; "
                              f"valid: {self.metadata['render_modes']}")
         if not isinstance(max_cycles, int) or max_cycles < 1:
             raise ValueError(f"max_cycles must be a positive integer, got {max_cycles!r}")
+        self.controlled = check_controlled(controlled)
+        if "av" in self.controlled and av_policy is not None:
+            raise ValueError("av_policy drives the AV inside the env: give it only when 'av' is "
+                             f"not in controlled (controlled={self.controlled!r})")
+        if "av" not in self.controlled and av_policy is None:
+            raise ValueError("the AV is not controlled: give av_policy, the policy that drives "
+                             "it inside the env (a registered name such as 'egt')")
         self.scenario = get_scenario(scenario, **overrides)
         self.max_cycles = max_cycles
         self.render_mode = render_mode
         self.n_mv_max = int(self.scenario.n_mv_max)
-        self.possible_agents = ["av_0"] + [mv_agent(i) for i in range(self.n_mv_max)]
-        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        #: every vehicle's agent id, vehicle index order (the AV first)
+        self._vehicles = ["av_0"] + [mv_agent(i) for i in range(self.n_mv_max)]
+        self._index = {a: i for i, a in enumerate(self._vehicles)}
+        self.possible_agents = [a for a in self._vehicles if agent_kind(a) in self.controlled]
+        self._av_driver = (None if av_policy is None else
+                           make_policy(av_policy) if isinstance(av_policy, str) else av_policy)
+        self._new_mv = (None if "mv" in self.controlled else
+                        mv_factory(mv_policy, dict(mv_kwargs or {})))
+        self._drivers: dict[str, Any] = {}
+        self._all_obs: dict[str, np.ndarray] = {}
         self.agents: list[str] = []
         self._rng = np.random.default_rng()
         self.instance: ScenarioInstance | None = None
@@ -114,7 +140,7 @@ class MergeParallelEnv(ParallelEnv):
         return spaces.Box(MV_ACTION_LOW, MV_ACTION_HIGH, dtype=np.float32)
 
     def _check_agent(self, agent: str) -> None:
-        if agent not in self._index:
+        if agent not in self.possible_agents:
             raise ValueError(f"unknown agent {agent!r}; possible agents: {self.possible_agents}")
 
     # ------------------------------------------------------------------ API
@@ -123,11 +149,13 @@ class MergeParallelEnv(ParallelEnv):
             self._rng = np.random.default_rng(seed)
         self.instance = self.scenario.sample(self._rng)
         self.world = World.from_instances([self.instance], n_slots=1 + self.n_mv_max)
-        self.agents = self.possible_agents[: 1 + self.instance.n_mv]
+        self._live = self._vehicles[: 1 + self.instance.n_mv]
+        self.agents = [a for a in self._live if agent_kind(a) in self.controlled]
         self.horizon = min(self.max_cycles, round(self.instance.duration_s / road.TS))
         self._clipped = dict.fromkeys(self.agents, 0)
         self._act_buf[:] = 0.0  # padding slots of a smaller layout stay 0
         self.av_decision = {}
+        self._reset_drivers(seed)
         obs = self._observations()
         infos = self._infos(obs)
         if self.render_mode == "human":
@@ -145,15 +173,14 @@ class MergeParallelEnv(ParallelEnv):
         merged_before = bool(w.merged[0])
         w.step(accel, lateral)
         merged = bool(w.merged[0])
-        n = len(self.agents)
         agent_rewards(w.v[0], w.a[0], a_before, w.crashed[0], merged and not merged_before,
-                      bool(w.merge_failed[0]), n, self._reward_buf)
+                      bool(w.merge_failed[0]), len(self._live), self._reward_buf)
 
         terminated = bool(w.done()[0])
         truncated = not terminated and int(w.step_count[0]) >= self.horizon
         obs = self._observations()
         infos = self._infos(obs)
-        rewards = dict(zip(self.agents, self._reward_buf[:n].tolist(), strict=True))
+        rewards = {a: float(self._reward_buf[self._index[a]]) for a in self.agents}
         terminations = dict.fromkeys(self.agents, terminated)
         truncations = dict.fromkeys(self.agents, truncated)
         if terminated or truncated:
@@ -161,6 +188,17 @@ class MergeParallelEnv(ParallelEnv):
         if self.render_mode == "human":
             self.render()
         return obs, rewards, terminations, truncations, infos
+
+    def _reset_drivers(self, seed: int | None) -> None:
+        """The built-in drivers of the vehicles that are not agents, reset with ``seed``."""
+        self._drivers = {}
+        if self._av_driver is not None:
+            self._drivers["av_0"] = self._av_driver
+        if self._new_mv is not None:
+            for agent, h in zip(self._live[1:], self.instance.headway, strict=True):
+                self._drivers[agent] = self._new_mv(float(h), self.instance)
+        for agent, driver in self._drivers.items():
+            driver.reset(agent, seed)
 
     def _validated_actions(self, actions: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
         if not isinstance(actions, dict):
@@ -176,7 +214,37 @@ class MergeParallelEnv(ParallelEnv):
         # one flat vector [AV accel, MV accels (padding: 0), AV lateral speed], checked and
         # clipped in one call; accel and lateral speed are views of the result
         buf = self._act_buf
-        for i, agent in enumerate(self.agents):
+        self._fill(buf, actions, self.agents)
+        if self._drivers:
+            if not np.isfinite(buf).all():  # name the agent before a built-in driver moves on
+                clip_actions(buf, self._act_low, self._act_high, self._act_out,
+                             self._act_clipped)
+                self._raise_not_finite(actions, buf)
+            # the built-in drivers act on their current observations
+            driven = {agent: driver.act(self._all_obs[agent])
+                      for agent, driver in self._drivers.items()}
+            if self._av_driver is not None:
+                self.av_decision = getattr(self._av_driver, "last_decision", None) or {}
+            self._fill(buf, driven, list(driven))
+            actions = {**actions, **driven}
+        first, n_clipped = clip_actions(buf, self._act_low, self._act_high, self._act_out,
+                                        self._act_clipped)
+        if first >= 0:
+            self._raise_not_finite(actions, buf)
+        if n_clipped:
+            flags = self._act_clipped
+            for agent in self.agents:
+                i = self._index[agent]
+                if flags[i] or (i == 0 and flags[-1]):
+                    self._clipped[agent] += 1
+        out = self._act_out
+        return out[None, :-1], out[-1:]
+
+    def _fill(self, buf: np.ndarray, actions: dict[str, Any], agents: list[str]) -> None:
+        """Write ``agents``' actions into the flat action vector (a ValueError naming an agent
+        whose action has the wrong size)."""
+        for agent in agents:
+            i = self._index[agent]
             values = _as_floats(agent, actions[agent])
             dim = 2 if i == 0 else 1
             if len(values) != dim:
@@ -185,26 +253,23 @@ class MergeParallelEnv(ParallelEnv):
             buf[i] = values[0]
             if i == 0:
                 buf[-1] = values[1]
-        first, n_clipped = clip_actions(buf, self._act_low, self._act_high, self._act_out,
-                                        self._act_clipped)
-        if first >= 0:
-            agent = self.agents[0 if first == len(buf) - 1 else first]
-            raise ValueError(f"action for agent {agent!r} is not finite: "
-                             f"{_as_floats(agent, actions[agent])}")
-        if n_clipped:
-            flags = self._act_clipped
-            for i, agent in enumerate(self.agents):
-                if flags[i] or (i == 0 and flags[-1]):
-                    self._clipped[agent] += 1
-        out = self._act_out
-        return out[None, :-1], out[-1:]
+
+    def _raise_not_finite(self, actions: dict[str, Any], buf: np.ndarray) -> None:
+        bad = int(np.flatnonzero(~np.isfinite(buf))[0])
+        agent = self._vehicles[0 if bad == len(buf) - 1 else bad]
+        raise ValueError(f"action for agent {agent!r} is not finite: "
+                         f"{_as_floats(agent, actions[agent])}")
 
     def _observations(self) -> dict[str, np.ndarray]:
+        """The agents' observations; every live vehicle's is kept for the built-in drivers."""
         w = self.world
         obs = {"av_0": av_observations(w, np.float32)[0]}
         mv = mv_observations(w, np.float32)[0]
-        obs.update(zip(self.agents[1:], mv, strict=False))
-        return obs
+        obs.update(zip(self._live[1:], mv, strict=False))
+        self._all_obs = obs
+        if len(self.agents) == len(self._live):
+            return obs
+        return {a: obs[a] for a in self.agents}
 
     def _infos(self, obs: dict[str, np.ndarray]) -> dict[str, dict]:
         w = self.world

@@ -17,11 +17,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from merge_marl.envs.drivers import mv_factory
 from merge_marl.envs.parallel import parallel_env
 from merge_marl.eval import metrics
 from merge_marl.eval.trajectory import Recorder, Trajectory
-from merge_marl.registry import Policy, get_factory, make_policy
-from merge_marl.sim.human import driver_kwargs
+from merge_marl.registry import Policy, make_policy
 from merge_marl.sim.scenario import AnyScenario
 
 
@@ -38,23 +38,6 @@ def _policy_name(spec: Any) -> str:
         return spec
     cls = spec if isinstance(spec, type) else type(spec)
     return getattr(cls, "name", None) or cls.__name__
-
-
-def _mv_factory(mv_policy: str | Callable[..., Policy],
-                mv_kwargs: dict[str, Any]) -> Callable[[float, Any], Policy]:
-    """``new(headway, instance)``: one MV driver, built with the scenario fields its factory
-    declares (:func:`merge_marl.sim.human.driver_kwargs`) and ``mv_kwargs`` on top."""
-    if isinstance(mv_policy, str):
-        factory = get_factory(mv_policy)  # resolve the name once, not once per MV
-    elif isinstance(mv_policy, type) or (callable(mv_policy)
-                                         and not isinstance(mv_policy, Policy)):
-        factory = mv_policy
-    else:
-        raise TypeError("mv_policy must be a registered name or a factory called as "
-                        "factory(headway=T, **mv_kwargs): every MV needs its own instance, got "
-                        f"an instance of {type(mv_policy).__name__}")
-    return lambda headway, inst: factory(headway=headway,
-                                         **driver_kwargs(factory, inst, mv_kwargs))
 
 
 def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, seed: int | None,
@@ -81,7 +64,7 @@ def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, see
         if av_kwargs:
             raise TypeError("av_kwargs only apply when av_policy is a registered name or a class")
         av = make_policy(av_policy)
-    new_mv = _mv_factory(mv_policy, mv_kwargs)
+    new_mv = mv_factory(mv_policy, mv_kwargs)
 
     env = parallel_env(scenario, **overrides)
     obs, _ = env.reset(seed=seed)
