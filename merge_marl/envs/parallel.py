@@ -151,6 +151,7 @@ class MergeParallelEnv(ParallelEnv):
         self.world = World.from_instances([self.instance], n_slots=1 + self.n_mv_max)
         self._live = self._vehicles[: 1 + self.instance.n_mv]
         self.agents = [a for a in self._live if agent_kind(a) in self.controlled]
+        self._agent_slots = [(a, self._index[a]) for a in self.agents]
         self.horizon = min(self.max_cycles, round(self.instance.duration_s / road.TS))
         self._clipped = dict.fromkeys(self.agents, 0)
         self._act_buf[:] = 0.0  # padding slots of a smaller layout stay 0
@@ -180,7 +181,8 @@ class MergeParallelEnv(ParallelEnv):
         truncated = not terminated and int(w.step_count[0]) >= self.horizon
         obs = self._observations()
         infos = self._infos(obs)
-        rewards = {a: float(self._reward_buf[self._index[a]]) for a in self.agents}
+        values = self._reward_buf.tolist()
+        rewards = {a: values[i] for a, i in self._agent_slots}
         terminations = dict.fromkeys(self.agents, terminated)
         truncations = dict.fromkeys(self.agents, truncated)
         if terminated or truncated:
@@ -214,7 +216,7 @@ class MergeParallelEnv(ParallelEnv):
         # one flat vector [AV accel, MV accels (padding: 0), AV lateral speed], checked and
         # clipped in one call; accel and lateral speed are views of the result
         buf = self._act_buf
-        self._fill(buf, actions, self.agents)
+        self._fill(buf, actions, self._agent_slots)
         if self._drivers:
             if not np.isfinite(buf).all():  # name the agent before a built-in driver moves on
                 clip_actions(buf, self._act_low, self._act_high, self._act_out,
@@ -225,7 +227,7 @@ class MergeParallelEnv(ParallelEnv):
                       for agent, driver in self._drivers.items()}
             if self._av_driver is not None:
                 self.av_decision = getattr(self._av_driver, "last_decision", None) or {}
-            self._fill(buf, driven, list(driven))
+            self._fill(buf, driven, [(a, self._index[a]) for a in driven])
             actions = {**actions, **driven}
         first, n_clipped = clip_actions(buf, self._act_low, self._act_high, self._act_out,
                                         self._act_clipped)
@@ -233,18 +235,17 @@ class MergeParallelEnv(ParallelEnv):
             self._raise_not_finite(actions, buf)
         if n_clipped:
             flags = self._act_clipped
-            for agent in self.agents:
-                i = self._index[agent]
+            for agent, i in self._agent_slots:
                 if flags[i] or (i == 0 and flags[-1]):
                     self._clipped[agent] += 1
         out = self._act_out
         return out[None, :-1], out[-1:]
 
-    def _fill(self, buf: np.ndarray, actions: dict[str, Any], agents: list[str]) -> None:
-        """Write ``agents``' actions into the flat action vector (a ValueError naming an agent
-        whose action has the wrong size)."""
-        for agent in agents:
-            i = self._index[agent]
+    def _fill(self, buf: np.ndarray, actions: dict[str, Any],
+              slots: list[tuple[str, int]]) -> None:
+        """Write the actions of ``slots`` (agent, vehicle index) into the flat action vector (a
+        ValueError naming an agent whose action has the wrong size)."""
+        for agent, i in slots:
             values = _as_floats(agent, actions[agent])
             dim = 2 if i == 0 else 1
             if len(values) != dim:
