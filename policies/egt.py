@@ -57,9 +57,8 @@ HEADWAY_RANGE = (0.5, 3.0)
 #: The AV's comfortable longitudinal accelerations (m/s^2), inside nuPlan's [-4.05, 2.40]; the
 #: physical limits are used only in an emergency (see :meth:`EGTPolicy._emergency`).
 COMFORT_ACCEL = (-4.0, 2.35)
-#: Lateral speed (m/s) of the lane change: a human-like move (exiD car merges peak at 1.0-1.35
-#: m/s and take 2.2-4.7 s), not the 1.5 m/s action bound; the full 3.5 m take 2.9 s.
-LATERAL_SPEED = 1.2
+#: Lateral speed (m/s) of the lane change: the road's human-like one (``road.LANE_CHANGE_SPEED``).
+LATERAL_SPEED = road.LANE_CHANGE_SPEED
 #: Standstill distance s0 (m) of the safe gap ``L + s0 + T_h v`` (lane-change MPC, lateral gate).
 GAP_S0 = 2.0
 #: An emergency: the TTC to the vehicle the AV follows (or its projected leader) below this (s).

@@ -31,6 +31,7 @@ import math
 
 import numpy as np
 
+from merge_marl.planning.priority import unpack_av_obs
 from merge_marl.sim import road
 from merge_marl.sim.delay import DelayLine
 from merge_marl.sim.gap_acceptance import (
@@ -40,28 +41,22 @@ from merge_marl.sim.gap_acceptance import (
     sample_critical_gaps,
 )
 from merge_marl.sim.idm import IDMParams, idm_acceleration, lag_step
-from merge_marl.sim.observation import AV_EGO_FIELDS, AV_SLOT_FIELDS, AV_SLOTS
 
-#: Lateral speed of the lane change (m/s).
-LATERAL_SPEED = 1.2
-_EGO = len(AV_EGO_FIELDS)
-_SLOT = len(AV_SLOT_FIELDS)
+#: Lateral speed of the lane change (m/s): the road's human-like one, as EGT's.
+LATERAL_SPEED = road.LANE_CHANGE_SPEED
 
 
 def neighbours(obs: np.ndarray) -> tuple[float, float, float, float]:
     """``(lead_s, lead_v, lag_s, lag_v)``: the nearest observed MV at or ahead of the ramp
     vehicle's position and the nearest behind it (NaN for none), from an AV observation."""
-    s = float(obs[0])
-    slots = np.asarray(obs[_EGO:_EGO + _SLOT * AV_SLOTS], dtype=np.float64).reshape(AV_SLOTS,
-                                                                                   _SLOT)
-    present = slots[:, 0] > 0.5
-    ms, mv = slots[present, 2], slots[present, 3]
-    ahead, behind = ms >= s, ms < s
-    lead = int(np.argmin(np.where(ahead, ms, np.inf))) if ahead.any() else -1
-    lag = int(np.argmax(np.where(behind, ms, -np.inf))) if behind.any() else -1
+    o = unpack_av_obs(obs)
+    ahead, behind = o.mv_s >= o.s, o.mv_s < o.s
     nan = math.nan
-    return ((float(ms[lead]), float(mv[lead])) if lead >= 0 else (nan, nan)) + \
-        ((float(ms[lag]), float(mv[lag])) if lag >= 0 else (nan, nan))
+    lead = (float(o.mv_s[ahead].min()), float(o.mv_v[ahead][np.argmin(o.mv_s[ahead])])) \
+        if ahead.any() else (nan, nan)
+    lag = (float(o.mv_s[behind].max()), float(o.mv_v[behind][np.argmax(o.mv_s[behind])])) \
+        if behind.any() else (nan, nan)
+    return lead + lag
 
 
 class RampIDMPolicy:

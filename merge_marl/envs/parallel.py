@@ -219,8 +219,6 @@ class MergeParallelEnv(ParallelEnv):
         self._fill(buf, actions, self._agent_slots)
         if self._drivers:
             if not np.isfinite(buf).all():  # name the agent before a built-in driver moves on
-                clip_actions(buf, self._act_low, self._act_high, self._act_out,
-                             self._act_clipped)
                 self._raise_not_finite(actions, buf)
             # the built-in drivers act on their current observations
             driven = {agent: driver.act(self._all_obs[agent])

@@ -27,6 +27,10 @@ CONV_LENGTH: float = 100.0
 A_MIN: float = -6.0
 A_MAX: float = 3.0
 VY_MAX: float = 1.5
+#: A human-like lane change's lateral speed (m/s), not the 1.5 m/s action bound: exiD car
+#: merges peak at 1.0-1.35 m/s and take 2.2-4.7 s; the full 3.5 m lane takes 2.9 s. EGT's and
+#: the human ramp driver's.
+LANE_CHANGE_SPEED: float = 1.2
 
 
 def scale_action(u):
