@@ -23,6 +23,9 @@ for the MPC-based ones, the longitudinal QP and the 2x2 forward simulation (:cla
   metre a lane change needed in front of an MV following it, and a stopped AV never moved
   again);
 * after the merge: IDM car-following (``v0 = v_des``, 1 s headway) behind the nearest MV ahead;
+  before it, the command is capped by IDM toward the ramp leader when there is one
+  (:func:`merge_marl.planning.priority.ramp_leader_cap`, the same headway): ramp vehicles
+  follow each other, and the ramp lane's order decides between AVs;
 * any exception inside the planner: the MPC's fallback (comfortable braking), counted in
   ``solver_failures``; ``act`` never raises.
 """
@@ -37,7 +40,12 @@ import numpy as np
 from merge_marl.planning.forward_sim import simulate_joint
 from merge_marl.planning.lane import end_of_lane_cap
 from merge_marl.planning.mpc import U_MAX, U_MIN, LongitudinalMPC, MPCResult, comfortable_braking
-from merge_marl.planning.priority import Observed, PriorityQueue, unpack_av_obs
+from merge_marl.planning.priority import (
+    Observed,
+    PriorityQueue,
+    ramp_leader_cap,
+    unpack_av_obs,
+)
 from merge_marl.sim import road
 from merge_marl.sim.idm import IDMParams, idm_acceleration
 
@@ -48,6 +56,9 @@ QUEUE_ACCEL: float = 1.0
 #: Braking (m/s^2) a baseline AV keeps in reserve to stop before the end of the convergence
 #: area (:func:`merge_marl.planning.lane.end_of_lane_cap`): comfortable, the fallback's.
 END_RESERVE_DECEL: float = 2.0
+#: Time headway (s) of the baselines' car following: behind the main-lane vehicle ahead after
+#: the merge, and behind the ramp leader before it.
+FOLLOW_HEADWAY: float = 1.0
 
 
 #: The lateral gate's margins (bumper to bumper): ``LATERAL_S0 + t v`` with ``t`` =
@@ -113,8 +124,8 @@ class BasePlanner:
 
     # -------------------------------------------------------------- policy protocol
     def reset(self, agent: str, seed: int | None = None) -> None:
-        if agent != "av_0":
-            raise ValueError(f"{type(self).__name__} drives the AV (av_0), not {agent!r}")
+        if not agent.startswith("av_"):
+            raise ValueError(f"{type(self).__name__} drives an AV (av_k), not {agent!r}")
         self.queue.reset()
         self._failures = 0
         self.decisions = 0
@@ -163,6 +174,7 @@ class BasePlanner:
         if o.s >= 0.0:
             cap = end_of_lane_cap(o.v, o.conv_remaining, U_MIN, END_RESERVE_DECEL)
             accel = max(min(accel, cap), U_MIN)
+        accel = min(accel, ramp_leader_cap(o, FOLLOW_HEADWAY, self.v_des))  # inf: no leader
         vy = 0.0
         if o.s >= 0.0:
             vy = road.VY_MAX if lateral_gap_ok(o) else (-road.VY_MAX if o.y > 0 else 0.0)
@@ -174,9 +186,9 @@ class BasePlanner:
         if ahead.any():
             j = np.argmin(np.where(ahead, o.mv_s, np.inf))
             a = idm_acceleration(o.v, o.mv_s[j] - o.s - road.VEHICLE_LENGTH, o.v - o.mv_v[j],
-                                 1.0, p)
+                                 FOLLOW_HEADWAY, p)
         else:
-            a = idm_acceleration(o.v, np.inf, 0.0, 1.0, p)
+            a = idm_acceleration(o.v, np.inf, 0.0, FOLLOW_HEADWAY, p)
         return float(np.clip(a, U_MIN, U_MAX))
 
     def _mv_state(self, o: Observed, mv: int | None) -> tuple[float, float, float] | None:

@@ -119,7 +119,7 @@ def _sweep(tasks: list, args: argparse.Namespace, out: Path):
 
 # ---------------------------------------------------------------------------- commands
 def cmd_list(args: argparse.Namespace) -> int:
-    from merge_marl.sim.scenario import SCENARIO_DESCRIPTIONS, list_scenarios
+    from merge_marl.sim.scenario import list_scenarios, scenario_description
 
     role = None if args.role == "all" else args.role
     rows = policy_table(role)
@@ -132,7 +132,7 @@ def cmd_list(args: argparse.Namespace) -> int:
     names = list_scenarios()
     w = max(len(n) for n in names)
     for n in names:
-        print(f"  {n:<{w}}  {SCENARIO_DESCRIPTIONS.get(n, '')}")
+        print(f"  {n:<{w}}  {scenario_description(n)}")
     return 0
 
 

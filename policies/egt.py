@@ -47,7 +47,13 @@ import numpy as np
 
 from merge_marl import games
 from merge_marl.planning.lane import end_of_lane_cap
-from merge_marl.planning.priority import Observed, PriorityQueue, arrival_times, unpack_av_obs
+from merge_marl.planning.priority import (
+    Observed,
+    PriorityQueue,
+    arrival_times,
+    ramp_leader_cap,
+    unpack_av_obs,
+)
 from merge_marl.policies.style import StyleEstimator
 from merge_marl.sim import road
 from merge_marl.sim.idm import IDMParams, idm_acceleration
@@ -172,6 +178,10 @@ class EGTPolicy:
             accel = min(accel, end_of_lane_cap(o.v, o.conv_remaining, COMFORT_ACCEL[0]))
         if not self._emergency(o):  # the comfort bounds, except in an emergency
             accel = float(np.clip(accel, *COMFORT_ACCEL))
+        # follow the ramp leader (several ramp vehicles): braking for it overrides comfort
+        cap = ramp_leader_cap(o, self.T, self.v_des)
+        if cap < accel:
+            accel = max(cap, road.A_MIN)
         self._step += 1
         self._last_accel = accel
         self._record(o, lateral)

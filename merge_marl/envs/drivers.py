@@ -1,20 +1,23 @@
-"""Built-in drivers of the vehicles that are not agents: the one factory of MV drivers that
-:func:`merge_marl.run_episode` and the parallel env's ``controlled`` option share."""
+"""Built-in drivers of the vehicles that are not agents: the factories of MV, AV and human ramp
+driver policies that :func:`merge_marl.run_episode` and the parallel env's ``controlled`` option
+share."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from typing import Any
 
-from merge_marl.registry import Policy, get_factory
+from merge_marl.registry import Policy, get_factory, make_policy
 from merge_marl.sim.human import driver_kwargs
 
-#: Vehicle kinds an env can expose as agents (``controlled``): the AV and the main-road MVs.
-KINDS = ("av", "mv")
+#: Vehicle kinds an env can expose as agents (``controlled``): AVs, main-road MVs and human
+#: ramp drivers (the inflow family's ``hv_k``).
+KINDS = ("av", "mv", "hv")
 
 
 def agent_kind(agent: str) -> str:
-    """``"av"`` or ``"mv"``: the kind of vehicle an agent id names (``av_0``, ``mv_3``)."""
+    """``"av"``, ``"mv"`` or ``"hv"``: the kind of vehicle an agent id names (``av_0``,
+    ``mv_3``, ``hv_1``)."""
     return agent.split("_", 1)[0]
 
 
@@ -32,18 +35,49 @@ def check_controlled(controlled: Any) -> tuple[str, ...]:
     return kinds
 
 
+def _factory(spec: str | Callable[..., Policy], what: str) -> Callable[..., Policy]:
+    if isinstance(spec, str):
+        return get_factory(spec)  # resolve the name once, not once per vehicle
+    if isinstance(spec, type) or (callable(spec) and not isinstance(spec, Policy)):
+        return spec
+    raise TypeError(f"{what} must be a registered name or a factory: every vehicle needs its "
+                    f"own instance, got an instance of {type(spec).__name__}")
+
+
 def mv_factory(mv_policy: str | Callable[..., Policy],
                mv_kwargs: dict[str, Any]) -> Callable[[float, Any], Policy]:
     """``new(headway, instance)``: one MV driver, built with the scenario fields its factory
-    declares (:func:`merge_marl.sim.human.driver_kwargs`) and ``mv_kwargs`` on top."""
-    if isinstance(mv_policy, str):
-        factory = get_factory(mv_policy)  # resolve the name once, not once per MV
-    elif isinstance(mv_policy, type) or (callable(mv_policy)
-                                         and not isinstance(mv_policy, Policy)):
-        factory = mv_policy
-    else:
-        raise TypeError("mv_policy must be a registered name or a factory called as "
-                        "factory(headway=T, **mv_kwargs): every MV needs its own instance, got "
-                        f"an instance of {type(mv_policy).__name__}")
+    declares (:func:`merge_marl.sim.human.driver_kwargs`) and ``mv_kwargs`` on top; the
+    factory is called as ``factory(headway=T, **kwargs)``."""
+    factory = _factory(mv_policy, "mv_policy")
     return lambda headway, inst: factory(headway=headway,
                                          **driver_kwargs(factory, inst, mv_kwargs))
+
+
+def hv_factory(hv_policy: str | Callable[..., Policy]) -> Callable[..., Policy]:
+    """``new(headway, lead, lag, instance)``: one human ramp driver, called as
+    ``factory(headway=T, critical=CriticalGap(lead, lag), params=IDMParams(reaction_delay=...,
+    response_lag=...))`` with the scenario's driver fields (``ramp-idm``'s signature)."""
+    from merge_marl.sim.gap_acceptance import CriticalGap
+    from merge_marl.sim.idm import IDMParams
+
+    factory = _factory(hv_policy, "hv_policy")
+
+    def new(headway: float, lead: float, lag: float, inst: Any) -> Policy:
+        params = IDMParams(reaction_delay=inst.reaction_delay, response_lag=inst.response_lag)
+        return factory(headway=headway, critical=CriticalGap(lead, lag), params=params)
+    return new
+
+
+def av_factory(av_policy: str | type | Policy, n_av: int) -> Callable[[], Policy]:
+    """``new()``: one AV driver per call. A registered name or a class gives a new instance
+    each call; an instance can drive one AV only (``ValueError`` when ``n_av > 1``)."""
+    if isinstance(av_policy, str):
+        return lambda: make_policy(av_policy)
+    if isinstance(av_policy, type):
+        return av_policy
+    if n_av > 1:
+        raise ValueError(f"av_policy is an instance, but the scenario has {n_av} AVs and each "
+                         "needs its own: give a registered name or a class")
+    instance = make_policy(av_policy)
+    return lambda: instance

@@ -60,7 +60,7 @@ from merge_marl.sim.human import driver_kwargs, scenario_kwargs
 from merge_marl.sim.idm import Drivers, driver_config
 from merge_marl.sim.observation import AV_OBS_DIM, MV_INDEX, MV_OBS_DIM, av_observations
 from merge_marl.sim.rewards import vehicle_reward
-from merge_marl.sim.scenario import AnyScenario, ScenarioInstance, get_scenario
+from merge_marl.sim.scenario import AnyScenario, ScenarioInstance, get_scenario, is_inflow
 from merge_marl.sim.world import World
 
 AV_AGENT = "av_0"
@@ -231,7 +231,7 @@ def perceive(world: World) -> tuple[np.ndarray, np.ndarray]:
     B, N = world.s.shape
     per_mv = np.empty((len(PERCEIVED_MV), B, N - 1), dtype=np.float32)
     per_av = np.empty((len(PERCEIVED_AV), B), dtype=np.float32)
-    _perceive_kernel(world.s, world.v, world.a, world.merged, world.leader, per_mv, per_av)
+    _perceive_kernel(world.s, world.v, world.a, world.merged[:, 0], world.leader, per_mv, per_av)
     return per_mv, per_av
 
 
@@ -276,6 +276,10 @@ class MergeVectorEnv(VectorEnv):
         if "headway" in mv_kwargs:
             raise ValueError("mv_kwargs may not set 'headway': it comes from the scenario")
         self.scenario = get_scenario(scenario, **overrides)
+        if is_inflow(self.scenario) or self.scenario.n_av != 1:
+            raise ValueError("vector_env runs one AV per sub-env on the Table II and random "
+                             "families (n_av = 1); inflow traffic and several AVs run in the "
+                             "PettingZoo env (docs/mixed-autonomy.md says why)")
         # the idm policy's own settings and validation: scenario fields, mv_kwargs on top
         driver = driver_config(**{**scenario_kwargs(self.scenario), **mv_kwargs})
         self._idm_params = driver.params
@@ -395,14 +399,14 @@ class MergeVectorEnv(VectorEnv):
                 applied = self._drivers.step(obs64.transpose(1, 2, 0), lo, hi)
                 accel[lo:hi, 1:] = applied.astype(np.float32)  # the policy's float32 action
         a_av_before = w.a[:, 0].copy()  # World.step may update in place
-        merged_before = w.merged.copy()
+        merged_before = w.merged[:, 0].copy()
         w.step(accel, act[:, 1])
 
         resetting = self._autoreset
         reward = np.empty(self.num_envs)
         terminated = np.empty(self.num_envs, dtype=bool)
         truncated = np.empty(self.num_envs, dtype=bool)
-        _outcome_kernel(w.v, w.a, a_av_before, merged_before, w.merged,
+        _outcome_kernel(w.v, w.a, a_av_before, merged_before, w.merged[:, 0],
                         w.crashed, w.collided, w.merge_failed, w.step_count, self._horizon,
                         resetting, reward, terminated, truncated)
         self._clipped += clipped
@@ -430,7 +434,7 @@ class MergeVectorEnv(VectorEnv):
 
     def _infos(self) -> dict[str, np.ndarray]:
         w = self.world
-        info = {"collision": w.collided.copy(), "merged": w.merged.copy(),
+        info = {"collision": w.collided.copy(), "merged": w.merged[:, 0].copy(),
                 "merge_failed": w.merge_failed.copy(), "step": w.step_count.copy(),
                 "clipped": self._clipped.copy()}
         every = np.ones(self.num_envs, dtype=bool)

@@ -1,9 +1,9 @@
 """The PettingZoo parallel env of the on-ramp merge: :class:`MergeParallelEnv` and its factories.
 
-Users import the versioned module, :mod:`merge_marl.merge_v1` (or ``merge_marl.parallel_env``,
+Users import the versioned module, :mod:`merge_marl.merge_v2` (or ``merge_marl.parallel_env``,
 always the newest); its docstring is the env's specification (spaces, dynamics, rewards,
 arguments, version history). The physics is the batched core of :mod:`merge_marl.sim` with one
-row (``B = 1``).
+row (``B = 1``); one slot per vehicle of the episode (:mod:`merge_marl.sim.world`).
 """
 
 from __future__ import annotations
@@ -22,8 +22,14 @@ from merge_marl.envs.actions import (
     MV_ACTION_LOW,
     clip_actions,
 )
-from merge_marl.envs.drivers import agent_kind, check_controlled, mv_factory
-from merge_marl.registry import Policy, make_policy
+from merge_marl.envs.drivers import (
+    KINDS,
+    agent_kind,
+    av_factory,
+    check_controlled,
+    hv_factory,
+    mv_factory,
+)
 from merge_marl.sim import road
 from merge_marl.sim.observation import (
     AV_OBS_DIM,
@@ -32,13 +38,15 @@ from merge_marl.sim.observation import (
     av_observations,
     mv_observations,
 )
-from merge_marl.sim.rewards import agent_rewards
-from merge_marl.sim.scenario import AnyScenario, ScenarioInstance, get_scenario
-from merge_marl.sim.world import World
+from merge_marl.sim.rewards import slot_rewards
+from merge_marl.sim.scenario import AnyScenario, get_scenario, is_inflow
+from merge_marl.sim.world import KIND_AV, KIND_HV, KIND_MV, World
 
 #: Bound (m, m/s, m/s^2) of every observation entry; positions stay far inside it.
 OBS_BOUND = 1.0e5
-
+#: Per-slot fields of :meth:`MergeParallelEnv.state`, after ``[t, collided, merge_failed]``.
+STATE_SLOT_FIELDS = ("active", "kind", "s", "v", "a", "y", "vy", "merged")
+_KIND_CODE = {"mv": KIND_MV, "av": KIND_AV, "hv": KIND_HV}
 
 
 def _as_floats(agent: str, action: Any) -> list[float]:
@@ -57,87 +65,120 @@ def mv_agent(i: int) -> str:
 
 
 class MergeParallelEnv(ParallelEnv):
-    """PettingZoo parallel env of the on-ramp merge; the spec is :mod:`merge_marl.merge_v1`'s
+    """PettingZoo parallel env of the on-ramp merge; the spec is :mod:`merge_marl.merge_v2`'s
     docstring."""
 
     metadata = {  # noqa: RUF012 - PettingZoo convention
-        "name": "merge_v1",
+        "name": "merge_v2",
         "render_modes": ["human", "rgb_array"],
         "is_parallelizable": True,
         "render_fps": 10,
     }
 
-    def __init__(self, scenario: str | AnyScenario | dict = "S1", max_cycles: int = 300,
-                 render_mode: str | None = None, controlled: tuple[str, ...] = ("av", "mv"),
-                 av_policy: str | Policy | None = None, mv_policy: str | Any = "idm",
-                 mv_kwargs: dict | None = None, **overrides: Any) -> None:
-        """``scenario``: a preset name (``S1``, ``S2``, ``S3``, ``random``), a ``.toml``/``.json``
-        path, a mapping of fields or a scenario object; ``overrides`` replace scenario fields
-        (e.g. ``duration_s=20``); ``max_cycles`` caps the episode length in steps.
+    def __init__(self, scenario: str | AnyScenario | dict = "S1", max_cycles: int | None = None,
+                 render_mode: str | None = None, controlled: tuple[str, ...] = KINDS,
+                 av_policy: Any = None, mv_policy: Any = "idm", mv_kwargs: dict | None = None,
+                 hv_policy: Any = "ramp-idm", **overrides: Any) -> None:
+        """``scenario``: a preset name (``S1``-``S3``, ``random``, ``inflow-10/25/33/100``), a
+        ``.toml``/``.json`` path, a mapping of fields or a scenario object; ``overrides``
+        replace scenario fields (e.g. ``duration_s=20``); ``max_cycles`` caps the episode
+        length in steps (None: the scenario's ``duration_s``).
 
-        ``controlled``: the vehicle kinds that are agents (``"av"``, ``"mv"``; default both).
-        The others are driven inside the env by their built-in policies, exactly as
-        :func:`merge_marl.run_episode` drives them: MVs by one ``mv_policy`` each (a registered
-        name or a factory, built with their headway, the scenario's driver fields and
-        ``mv_kwargs``), the AV by ``av_policy`` (a registered name or an instance; required when
-        the AV is not controlled). Every built-in driver is reset with the env's reset seed."""
+        ``controlled``: the vehicle kinds that are agents (``"av"``, ``"mv"``, ``"hv"``; default
+        all). The others are driven inside the env by their built-in policies: MVs by one
+        ``mv_policy`` each (a registered name or a factory, built with their headway, the
+        scenario's driver fields and ``mv_kwargs``, exactly as :func:`merge_marl.run_episode`
+        builds them), human ramp drivers by ``hv_policy`` (default ``ramp-idm``, with their
+        headway and critical gaps), AVs by ``av_policy`` (a registered name or a class, one
+        instance per AV; an instance for a single AV; required when AVs are not controlled).
+        Every built-in driver is reset with the env's reset seed when its vehicle enters."""
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; "
                              f"valid: {self.metadata['render_modes']}")
-        if not isinstance(max_cycles, int) or max_cycles < 1:
-            raise ValueError(f"max_cycles must be a positive integer, got {max_cycles!r}")
         self.controlled = check_controlled(controlled)
         if "av" in self.controlled and av_policy is not None:
-            raise ValueError("av_policy drives the AV inside the env: give it only when 'av' is "
-                             f"not in controlled (controlled={self.controlled!r})")
-        if "av" not in self.controlled and av_policy is None:
-            raise ValueError("the AV is not controlled: give av_policy, the policy that drives "
-                             "it inside the env (a registered name such as 'egt')")
+            raise ValueError("av_policy drives the AVs inside the env: give it only when 'av' "
+                             f"is not in controlled (controlled={self.controlled!r})")
         self.scenario = get_scenario(scenario, **overrides)
-        self.max_cycles = max_cycles
+        self.inflow = is_inflow(self.scenario)
+        n_av = self.scenario.n_av
+        if "av" not in self.controlled and av_policy is None and n_av > 0:
+            raise ValueError("the AVs are not controlled: give av_policy, the policy that "
+                             "drives them inside the env (a registered name such as 'egt')")
         self.render_mode = render_mode
-        self.n_mv_max = int(self.scenario.n_mv_max)
-        #: every vehicle's agent id, vehicle index order (the AV first)
-        self._vehicles = ["av_0"] + [mv_agent(i) for i in range(self.n_mv_max)]
-        self._index = {a: i for i, a in enumerate(self._vehicles)}
-        self.possible_agents = [a for a in self._vehicles if agent_kind(a) in self.controlled]
-        self._av_driver = (None if av_policy is None else
-                           make_policy(av_policy) if isinstance(av_policy, str) else av_policy)
+        self._new_av = None if av_policy is None else av_factory(av_policy, n_av)
         self._new_mv = (None if "mv" in self.controlled else
                         mv_factory(mv_policy, dict(mv_kwargs or {})))
-        self._drivers: dict[str, Any] = {}
-        self._all_obs: dict[str, np.ndarray] = {}
+        self._new_hv = None if "hv" in self.controlled else hv_factory(hv_policy)
+        self._max_cycles: int | None = None
+        self.possible_agents: list[str] = []
+        self.max_cycles = max_cycles  # sizes the pool (possible_agents) and the spaces
         self.agents: list[str] = []
         self._rng = np.random.default_rng()
-        self.instance: ScenarioInstance | None = None
+        self.instance: Any = None
         self.world: World | None = None
         self.av_decision: dict = {}
         self._renderer = None
-        n = 1 + self.n_mv_max
-        self.state_space = spaces.Box(-np.inf, np.inf, (1 + 4 * n + 5,), np.float32)
-        # the flat action vector of _validated_actions: [AV accel, MV accels, AV lateral speed]
-        self._act_low = np.concatenate(([AV_ACTION_LOW[0]], np.full(n - 1, MV_ACTION_LOW[0]),
-                                        [AV_ACTION_LOW[1]])).astype(np.float64)
-        self._act_high = np.concatenate(([AV_ACTION_HIGH[0]], np.full(n - 1, MV_ACTION_HIGH[0]),
-                                         [AV_ACTION_HIGH[1]])).astype(np.float64)
-        self._act_buf = np.zeros(n + 1)
-        self._act_out = np.zeros(n + 1)
-        self._act_clipped = np.zeros(n + 1, dtype=bool)
+
+    # ------------------------------------------------------------------ configuration
+    @property
+    def max_cycles(self) -> int:
+        """The most steps an episode lasts. Setting it (between episodes) re-sizes an inflow
+        env's pool: only the vehicles that can arrive within the horizon are its agents."""
+        return self._max_cycles
+
+    @max_cycles.setter
+    def max_cycles(self, value: int | None) -> None:
+        steps = round(self.scenario.duration_s / road.TS)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int)
+                                  or value < 1):
+            raise ValueError(f"max_cycles must be a positive integer or None, got {value!r}")
+        self._max_cycles = steps if value is None else value
+        self.horizon = min(self._max_cycles, steps)
+        if self.inflow:
+            self._sampled = self.scenario.over(self.horizon * road.TS)
+            vehicles = self._sampled.agents()
+        else:
+            self._sampled = self.scenario
+            vehicles = ([f"av_{k}" for k in range(self.scenario.n_av)]
+                        + [mv_agent(i) for i in range(int(self.scenario.n_mv_max))])
+        #: every vehicle's agent id, in slot order
+        self._vehicles = vehicles
+        self._slot = {a: i for i, a in enumerate(vehicles)}
+        self._kind = np.array([_KIND_CODE[agent_kind(a)] for a in vehicles], dtype=np.int64)
+        agents = [a for a in vehicles if agent_kind(a) in self.controlled]
+        if not agents:
+            raise ValueError(f"scenario '{self.scenario.name}' has no vehicle of the "
+                             f"controlled kinds {self.controlled} within {self.horizon} steps")
+        self.possible_agents[:] = agents
+        n = len(vehicles)
+        self.n_slots = n
+        self.state_space = spaces.Box(-np.inf, np.inf, (3 + len(STATE_SLOT_FIELDS) * n,),
+                                      np.float32)
+        ramp = self._kind != KIND_MV
+        self._act_low = np.concatenate((np.where(ramp, AV_ACTION_LOW[0], MV_ACTION_LOW[0]),
+                                        np.where(ramp, AV_ACTION_LOW[1], 0.0)))
+        self._act_high = np.concatenate((np.where(ramp, AV_ACTION_HIGH[0], MV_ACTION_HIGH[0]),
+                                         np.where(ramp, AV_ACTION_HIGH[1], 0.0)))
+        self._act_buf = np.zeros(2 * n)
+        self._act_out = np.zeros(2 * n)
+        self._act_clipped = np.zeros(2 * n, dtype=bool)
         self._reward_buf = np.zeros(n)
+        self._no_merge = np.zeros(n, dtype=bool)
 
     # ------------------------------------------------------------------ spaces
-    @functools.cache  # noqa: B019 - one env, a handful of agents
+    @functools.cache  # noqa: B019 - one env, a bounded pool of agents
     def observation_space(self, agent: str) -> spaces.Box:
         self._check_agent(agent)
-        dim = AV_OBS_DIM if agent == "av_0" else MV_OBS_DIM
+        dim = MV_OBS_DIM if agent_kind(agent) == "mv" else AV_OBS_DIM
         return spaces.Box(-OBS_BOUND, OBS_BOUND, (dim,), np.float32)
 
     @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Box:
         self._check_agent(agent)
-        if agent == "av_0":
-            return spaces.Box(AV_ACTION_LOW, AV_ACTION_HIGH, dtype=np.float32)
-        return spaces.Box(MV_ACTION_LOW, MV_ACTION_HIGH, dtype=np.float32)
+        if agent_kind(agent) == "mv":
+            return spaces.Box(MV_ACTION_LOW, MV_ACTION_HIGH, dtype=np.float32)
+        return spaces.Box(AV_ACTION_LOW, AV_ACTION_HIGH, dtype=np.float32)
 
     def _check_agent(self, agent: str) -> None:
         if agent not in self.possible_agents:
@@ -147,18 +188,28 @@ class MergeParallelEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        self.instance = self.scenario.sample(self._rng)
-        self.world = World.from_instances([self.instance], n_slots=1 + self.n_mv_max)
-        self._live = self._vehicles[: 1 + self.instance.n_mv]
-        self.agents = [a for a in self._live if agent_kind(a) in self.controlled]
-        self._agent_slots = [(a, self._index[a]) for a in self.agents]
-        self.horizon = min(self.max_cycles, round(self.instance.duration_s / road.TS))
-        self._clipped = dict.fromkeys(self.agents, 0)
-        self._act_buf[:] = 0.0  # padding slots of a smaller layout stay 0
+        self._seed = seed
+        self.instance = self._sampled.sample(self._rng)
+        self.world = World.empty(1, self.n_slots)
+        self._drivers: dict[str, Any] = {}
+        self._clipped = dict.fromkeys(self.possible_agents, 0)
         self.av_decision = {}
-        self._reset_drivers(seed)
-        obs = self._observations()
-        infos = self._infos(obs)
+        if self.inflow:
+            self._start_inflow()
+        else:
+            self.world.load(0, self.instance)
+            self._live = self._vehicles[: self.instance.n_av + self.instance.n_mv]
+            for agent in self._live:
+                self._new_driver(agent)
+        self.world.refresh_neighbours()
+        self.agents = [a for a in self._live if agent_kind(a) in self.controlled]
+        self._observe(self._live)
+        while not self.agents:  # no agent on the road yet: traffic runs on alone
+            if self._advance(*self._validated_actions({}))[3]:
+                raise RuntimeError(f"no vehicle of the controlled kinds {self.controlled} "
+                                   f"entered within the horizon of {self.horizon} steps")
+        obs = {a: self._all_obs[a] for a in self.agents}
+        infos = self._infos(obs, ())
         if self.render_mode == "human":
             self.render()
         return obs, infos
@@ -169,123 +220,253 @@ class MergeParallelEnv(ParallelEnv):
         if not self.agents:
             raise RuntimeError("the episode is over; call reset()")
         accel, lateral = self._validated_actions(actions)  # raises before any state change
-        w = self.world
-        a_before = w.a[0].copy()
-        merged_before = bool(w.merged[0])
-        w.step(accel, lateral)
-        merged = bool(w.merged[0])
-        agent_rewards(w.v[0], w.a[0], a_before, w.crashed[0], merged and not merged_before,
-                      bool(w.merge_failed[0]), len(self._live), self._reward_buf)
-
-        terminated = bool(w.done()[0])
-        truncated = not terminated and int(w.step_count[0]) >= self.horizon
-        obs = self._observations()
-        infos = self._infos(obs)
-        values = self._reward_buf.tolist()
-        rewards = {a: values[i] for a, i in self._agent_slots}
-        terminations = dict.fromkeys(self.agents, terminated)
-        truncations = dict.fromkeys(self.agents, truncated)
-        if terminated or truncated:
-            self.agents = []
+        before = list(self.agents)
+        _, exited, entered, over = self._advance(accel, lateral)
+        obs = {a: self._all_obs[a] for a in before}
+        rewards = dict(zip(before, (self._reward_buf[self._slot[a]] for a in before),
+                           strict=True))
+        rewards = {a: float(r) for a, r in rewards.items()}
+        while not over and not self.agents:  # no agent on the road: traffic runs on alone
+            _, more_exited, more, over = self._advance(*self._validated_actions({}))
+            exited += more_exited
+            entered += [a for a in more if agent_kind(a) in self.controlled]
+        new = [a for a in entered if agent_kind(a) in self.controlled]
+        reported = before + new
+        obs.update((a, self._all_obs[a]) for a in new)
+        infos = self._infos(obs, exited)
+        terminated = bool(self.world.done()[0])
+        truncated = over and not terminated
+        gone = set(exited)
+        terminations = {a: terminated or a in gone for a in reported}
+        truncations = {a: truncated and not terminations[a] for a in reported}
+        for a in entered:
+            rewards.setdefault(a, 0.0)
         if self.render_mode == "human":
             self.render()
-        return obs, rewards, terminations, truncations, infos
+        return obs, {a: rewards[a] for a in reported}, terminations, truncations, infos
 
-    def _reset_drivers(self, seed: int | None) -> None:
-        """The built-in drivers of the vehicles that are not agents, reset with ``seed``."""
-        self._drivers = {}
-        if self._av_driver is not None:
-            self._drivers["av_0"] = self._av_driver
-        if self._new_mv is not None:
-            for agent, h in zip(self._live[1:], self.instance.headway, strict=True):
-                self._drivers[agent] = self._new_mv(float(h), self.instance)
-        for agent, driver in self._drivers.items():
-            driver.reset(agent, seed)
+    def _advance(self, accel: np.ndarray, lateral: np.ndarray
+                 ) -> tuple[list[str], list[str], list[str], bool]:
+        """One physical step with validated actions: rewards into ``_reward_buf``, exits,
+        arrivals; returns ``(stepped, exited, entered, over)`` (vehicle ids) and updates
+        ``_live`` and ``agents``."""
+        w = self.world
+        a_before = w.a[0].copy()
+        merged_before = w.merged[0].copy()
+        forced_before = w.forced_stop[0].copy()
+        failed_before = bool(w.merge_failed[0])
+        w.step(accel, lateral)
+        ramp = w.ramp[0]
+        newly = ramp & w.merged[0] & ~merged_before
+        failed = ramp & ((w.forced_stop[0] & ~forced_before) | (
+            (bool(w.merge_failed[0]) and not failed_before) & ~w.merged[0]
+            & (w.s[0] >= w.conv_length[0])))
+        slot_rewards(w.v[0], w.a[0], a_before, w.crashed[0], newly, failed, self._reward_buf)
+        stepped = self._live
+        exited = [a for a in stepped if w.exited[0, self._slot[a]]]
+        entered = self._enter_arrivals() if self.inflow else []
+        over = bool(w.done()[0]) or int(w.step_count[0]) >= self.horizon
+        gone = set(exited)
+        self._live = [] if over else [a for a in stepped + entered if a not in gone]
+        self._live.sort(key=self._slot.__getitem__)
+        self.agents = [a for a in self._live if agent_kind(a) in self.controlled]
+        # the agents' (the leaving ones' last) and the built-in drivers' observations
+        self._observe(stepped + [a for a in entered if a not in stepped])
+        return stepped, exited, entered, over
 
+    # ------------------------------------------------------------------ traffic
+    def _start_inflow(self) -> None:
+        inst, w = self.instance, self.world
+        w.exit_s[0] = self.scenario.exit_length
+        w.wait_at_end[0] = True
+        n0 = inst.n_initial
+        for k in range(n0):
+            w.place(0, k, float(inst.initial_s[k]), float(inst.initial_v[k]), KIND_MV, k)
+        self._live = self._vehicles[:n0]
+        for agent in self._live:
+            self._new_driver(agent)
+        arr = inst.arrivals
+        n_main = n0 + arr.n_main
+        self._main_queue = [(float(t), n0 + k) for k, t in enumerate(arr.main_times)]
+        # ramp arrival k's slot holds av_j or hv_j: the pool lists AVs before human drivers
+        n_av = int(arr.ramp_is_av.sum())
+        av_rank = np.cumsum(arr.ramp_is_av) - 1
+        hv_rank = np.cumsum(~arr.ramp_is_av) - 1
+        self._ramp_slot = [n_main + (int(av_rank[k]) if arr.ramp_is_av[k]
+                                     else n_av + int(hv_rank[k])) for k in range(arr.n_ramp)]
+        self._ramp_queue = [(float(t), k) for k, t in enumerate(arr.ramp_times)]
+
+    def _enter_arrivals(self) -> list[str]:
+        """Insert every arrival due by now (:func:`merge_marl.sim.inflow.insertion`); return
+        the agent ids that entered, in slot order."""
+        from merge_marl.sim.inflow import insertion
+
+        w, inst, sc = self.world, self.instance, self.scenario
+        t = int(w.step_count[0]) * road.TS
+        entered = []
+        main = self._main_queue
+        while main and main[0][0] <= t + 1e-9:
+            _, i = main.pop(0)
+            T = float(inst.headway[i])
+            lane = w.active[0] & w.merged[0]
+            s, v = insertion(-sc.entry_length, inst.entry_speed, *self._rearmost(lane), T)
+            w.place(0, i, s, v, KIND_MV, i)
+            w.refresh_neighbours()
+            entered.append(self._vehicles[i])
+        ramp = self._ramp_queue
+        while ramp and ramp[0][0] <= t + 1e-9:
+            _, k = ramp.pop(0)
+            i = self._ramp_slot[k]
+            T = float(inst.arrivals.ramp_headway[k])
+            lane = w.active[0] & w.ramp[0] & ~w.merged[0]
+            s, v = insertion(-sc.ramp_length, inst.entry_speed, *self._rearmost(lane), T)
+            agent = self._vehicles[i]
+            w.place(0, i, s, v, _KIND_CODE[agent_kind(agent)], int(agent.split("_")[1]))
+            w.refresh_neighbours()
+            entered.append(agent)
+        for agent in entered:
+            self._new_driver(agent)
+        return sorted(entered, key=self._slot.__getitem__)
+
+    def _rearmost(self, lane: np.ndarray) -> tuple[float | None, float]:
+        if not lane.any():
+            return None, 0.0
+        idx = np.flatnonzero(lane)
+        j = idx[np.argmin(self.world.s[0, idx])]
+        return float(self.world.s[0, j]), float(self.world.v[0, j])
+
+    def _new_driver(self, agent: str) -> None:
+        """Build and reset the built-in driver of a vehicle that is not an agent."""
+        kind = agent_kind(agent)
+        if kind in self.controlled:
+            return
+        inst = self.instance
+        number = int(agent.split("_")[1])
+        if kind == "mv":
+            driver = self._new_mv(float(inst.headway[number]), inst)
+        elif kind == "av":
+            driver = self._new_av()
+        else:
+            arr = inst.arrivals
+            k = int(np.flatnonzero(~arr.ramp_is_av)[number])
+            driver = self._new_hv(float(arr.ramp_headway[k]), float(inst.critical_lead[k]),
+                                  float(inst.critical_lag[k]), inst)
+        driver.reset(agent, self._seed)
+        self._drivers[agent] = driver
+
+    # ------------------------------------------------------------------ actions
     def _validated_actions(self, actions: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict keyed by agent id, got "
                              f"{type(actions).__name__}")
-        unknown = [a for a in actions if a not in self._clipped]
+        live = set(self.agents)
+        unknown = [a for a in actions if a not in live]
         if unknown:
             raise ValueError(f"unknown agent key(s) {unknown} in actions; live agents: "
                              f"{self.agents}")
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"missing action for agent(s) {missing}")
-        # one flat vector [AV accel, MV accels (padding: 0), AV lateral speed], checked and
-        # clipped in one call; accel and lateral speed are views of the result
+        # one flat vector [accelerations per slot, lateral speeds per slot], checked and
+        # clipped in one call; inactive slots stay 0
         buf = self._act_buf
-        self._fill(buf, actions, self._agent_slots)
-        if self._drivers:
+        buf[:] = 0.0
+        self._fill(buf, actions, self.agents)
+        drivers = [a for a in self._live if a in self._drivers]
+        if drivers:
             if not np.isfinite(buf).all():  # name the agent before a built-in driver moves on
                 self._raise_not_finite(actions, buf)
-            # the built-in drivers act on their current observations
-            driven = {agent: driver.act(self._all_obs[agent])
-                      for agent, driver in self._drivers.items()}
-            if self._av_driver is not None:
-                self.av_decision = getattr(self._av_driver, "last_decision", None) or {}
-            self._fill(buf, driven, [(a, self._index[a]) for a in driven])
+            driven = {agent: self._drivers[agent].act(self._all_obs[agent])
+                      for agent in drivers}
+            av = next((a for a in drivers if agent_kind(a) == "av"), None)
+            if av is not None:
+                self.av_decision = getattr(self._drivers[av], "last_decision", None) or {}
+            self._fill(buf, driven, drivers)
             actions = {**actions, **driven}
         first, n_clipped = clip_actions(buf, self._act_low, self._act_high, self._act_out,
                                         self._act_clipped)
         if first >= 0:
             self._raise_not_finite(actions, buf)
         if n_clipped:
-            flags = self._act_clipped
-            for agent, i in self._agent_slots:
-                if flags[i] or (i == 0 and flags[-1]):
+            flags, n = self._act_clipped, self.n_slots
+            for agent in self.agents:
+                i = self._slot[agent]
+                if flags[i] or flags[n + i]:
                     self._clipped[agent] += 1
+        n = self.n_slots
         out = self._act_out
-        return out[None, :-1], out[-1:]
+        return out[None, :n], out[None, n:]
 
-    def _fill(self, buf: np.ndarray, actions: dict[str, Any],
-              slots: list[tuple[str, int]]) -> None:
-        """Write the actions of ``slots`` (agent, vehicle index) into the flat action vector (a
-        ValueError naming an agent whose action has the wrong size)."""
-        for agent, i in slots:
+    def _fill(self, buf: np.ndarray, actions: dict[str, Any], agents: list[str]) -> None:
+        """Write the actions of ``agents`` into the flat action vector (a ValueError naming an
+        agent whose action has the wrong size)."""
+        n = self.n_slots
+        for agent in agents:
             values = _as_floats(agent, actions[agent])
-            dim = 2 if i == 0 else 1
+            i = self._slot[agent]
+            dim = 1 if self._kind[i] == KIND_MV else 2
             if len(values) != dim:
                 raise ValueError(f"action for agent {agent!r} must have {dim} "
                                  f"value(s), got {len(values)}")
             buf[i] = values[0]
-            if i == 0:
-                buf[-1] = values[1]
+            if dim == 2:
+                buf[n + i] = values[1]
 
     def _raise_not_finite(self, actions: dict[str, Any], buf: np.ndarray) -> None:
-        bad = int(np.flatnonzero(~np.isfinite(buf))[0])
-        agent = self._vehicles[0 if bad == len(buf) - 1 else bad]
+        bad = int(np.flatnonzero(~np.isfinite(buf))[0]) % self.n_slots
+        agent = self._vehicles[bad]
         raise ValueError(f"action for agent {agent!r} is not finite: "
                          f"{_as_floats(agent, actions[agent])}")
 
-    def _observations(self) -> dict[str, np.ndarray]:
-        """The agents' observations; every live vehicle's is kept for the built-in drivers."""
+    # ------------------------------------------------------------------ observations
+    def _observe(self, vehicles: list[str]) -> None:
+        """Compute the observations of ``vehicles`` into ``_all_obs`` (the agents' and the
+        built-in drivers'; a vehicle that has left gets its last one)."""
         w = self.world
-        obs = {"av_0": av_observations(w, np.float32)[0]}
-        mv = mv_observations(w, np.float32)[0]
-        obs.update(zip(self._live[1:], mv, strict=False))
+        slots = [self._slot[a] for a in vehicles]
+        ramp = [(a, i) for a, i in zip(vehicles, slots, strict=True)
+                if self._kind[i] != KIND_MV]
+        obs: dict[str, np.ndarray] = {}
+        if len(ramp) < len(vehicles):
+            mv = mv_observations(w, np.float32)[0]
+            obs.update((a, mv[i]) for a, i in zip(vehicles, slots, strict=True)
+                       if self._kind[i] == KIND_MV)
+        if ramp:
+            egos = np.array([[i for _, i in ramp]], dtype=np.int64)
+            av = av_observations(w, np.float32, egos)[0]
+            obs.update((a, av[k]) for k, (a, _) in enumerate(ramp))
         self._all_obs = obs
-        if len(self.agents) == len(self._live):
-            return obs
-        return {a: obs[a] for a in self.agents}
 
-    def _infos(self, obs: dict[str, np.ndarray]) -> dict[str, dict]:
+    def _infos(self, obs: dict[str, np.ndarray], exited) -> dict[str, dict]:
         w = self.world
-        events = {"collision": bool(w.collided[0]), "merged": bool(w.merged[0]),
-                  "merge_failed": bool(w.merge_failed[0]), "step": int(w.step_count[0])}
-        return {a: {"view": ObsView(a, obs[a]), "clipped": self._clipped[a], **events}
-                for a in obs}
+        ramp = w.ramp[0] & (w.active[0] | w.exited[0])
+        events = {"collision": bool(w.collided[0]), "merge_failed": bool(w.merge_failed[0]),
+                  "step": int(w.step_count[0]),
+                  "all_merged": bool(w.merged[0][ramp].all())}
+        gone = set(exited)
+        out = {}
+        for a in obs:
+            i = self._slot[a]
+            info = {"view": ObsView(a, obs[a]), "clipped": self._clipped[a], **events,
+                    "merged": bool(w.merged[0, i]) if self._kind[i] != KIND_MV
+                    else events["all_merged"], "exited": a in gone}
+            if self._kind[i] != KIND_MV:
+                info["forced_stop"] = bool(w.forced_stop[0, i])
+            out[a] = info
+        return out
 
     def state(self) -> np.ndarray:
-        """Global state: ``[t (s)]`` + per vehicle slot ``[active, s, v, a]`` (AV first) +
-        ``[y, vy, merged, collided, merge_failed]``."""
+        """Global state, fixed size (``state_space``): ``[t (s), collided, merge_failed]`` then
+        per vehicle slot (slot order = the pool's, ``STATE_SLOT_FIELDS``) ``[active, kind (0 MV,
+        1 AV, 2 human ramp driver), s, v, a, y, vy, merged]``; a slot whose vehicle has not
+        entered or has left has ``active = 0``."""
         if self.world is None:
             raise RuntimeError("call reset() before state()")
         w = self.world
-        per_vehicle = np.stack([w.active[0], w.s[0], w.v[0], w.a[0]], axis=1).reshape(-1)
-        tail = [w.y[0], w.vy[0], w.merged[0], w.collided[0], w.merge_failed[0]]
-        return np.concatenate(([w.step_count[0] * road.TS], per_vehicle, tail)).astype(np.float32)
+        per_slot = np.stack([w.active[0], w.kind[0], w.s[0], w.v[0], w.a[0], w.y[0], w.vy[0],
+                             w.merged[0]], axis=1).reshape(-1)
+        head = [w.step_count[0] * road.TS, w.collided[0], w.merge_failed[0]]
+        return np.concatenate((head, per_slot)).astype(np.float32)
 
     def set_av_decision(self, decision: dict) -> None:
         """Tell the renderer what the AV's policy decided (its ``last_decision``)."""
@@ -314,20 +495,20 @@ class MergeParallelEnv(ParallelEnv):
             self._renderer = None
 
 
-def parallel_env(scenario: str | AnyScenario | dict = "S1", max_cycles: int = 300,
+def parallel_env(scenario: str | AnyScenario | dict = "S1", max_cycles: int | None = None,
                  render_mode: str | None = None, **overrides: Any) -> MergeParallelEnv:
     """The parallel env (see :class:`MergeParallelEnv`)."""
     return MergeParallelEnv(scenario, max_cycles=max_cycles, render_mode=render_mode, **overrides)
 
 
-def raw_env(scenario: str | AnyScenario | dict = "S1", max_cycles: int = 300,
+def raw_env(scenario: str | AnyScenario | dict = "S1", max_cycles: int | None = None,
             render_mode: str | None = None, **overrides: Any):
     """The AEC form without PettingZoo's order-enforcing wrapper."""
     from pettingzoo.utils.conversions import parallel_to_aec_wrapper
     return parallel_to_aec_wrapper(parallel_env(scenario, max_cycles, render_mode, **overrides))
 
 
-def env(scenario: str | AnyScenario | dict = "S1", max_cycles: int = 300,
+def env(scenario: str | AnyScenario | dict = "S1", max_cycles: int | None = None,
         render_mode: str | None = None, **overrides: Any):
     """The AEC form (``pettingzoo.utils.parallel_to_aec``), for PettingZoo's AEC test suite."""
     from pettingzoo.utils import parallel_to_aec

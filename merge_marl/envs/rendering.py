@@ -72,7 +72,7 @@ class Renderer:
             if lo <= s <= lo + self.view_m:
                 ax.text(s, main_y + W / 2 + 0.4, f"mv_{i - 1}", ha="center", fontsize=6)
         s_av = float(world.s[0, 0])
-        y_av = float(world.y[0]) + _ramp_offset(s_av)
+        y_av = float(world.y[0, 0]) + _ramp_offset(s_av)
         ax.add_patch(Rectangle((s_av - L / 2, y_av - W / 2), L, W, color="black"))
         label = str(decision.get("decision", "")) if decision else ""
         if decision and decision.get("opponent"):
@@ -80,7 +80,7 @@ class Renderer:
         ax.text(s_av, y_av - W / 2 - 1.6, f"av_0 {label}".strip(), ha="center", va="top",
                 fontsize=7)
         status = []
-        if world.merged[0]:
+        if world.merged[0, 0]:
             status.append("merged")
         if world.collided[0]:
             status.append("COLLISION")

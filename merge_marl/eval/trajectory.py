@@ -442,7 +442,7 @@ class Recorder:
         state = np.frombuffer(b"".join(self._rows), dtype=np.float64).reshape(k, 3, self._width)
         events = {
             "collision": last if bool(world.collided[0]) else -1,
-            "merged": int(world.merge_step[0]),
+            "merged": int(world.merge_step[0, 0]),
             "merge_failed": last if bool(world.merge_failed[0]) else -1,
         }
         crashed = [a for i, a in enumerate(self.agents) if world.crashed[0, i]]

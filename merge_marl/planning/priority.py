@@ -7,6 +7,12 @@ immediately behind it in that order. Yielding to an MV moves the AV behind it fo
 the AV has yielded to are ahead of it in the queue whatever their arrival times, and the next
 game is with the next MV. Everything comes from the AV's own observation.
 
+Several ramp vehicles (the inflow family, ``n_av > 1``): AVs play no game against each other
+or against human ramp drivers. Between ramp vehicles the ramp lane's order decides: each
+follows its ramp leader (:func:`ramp_leader_cap`) and merges after it; a ramp vehicle that has
+merged is a main-lane vehicle the AV keeps its gaps to, never an opponent (only main-road MVs
+react to a cut-in as the game assumes).
+
 The AV's own arrival is projected at its current speed (Algorithm 1, EGT's queue) or, with
 ``PriorityQueue(av_accel=a, v_des=v)``, at the earliest time it reaches the conflict point
 accelerating at ``a`` up to ``v_des`` (:func:`reachable_arrival`; the baselines' queue). The
@@ -23,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from merge_marl import games
-from merge_marl.sim.observation import AV_EGO_FIELDS, AV_SLOT_FIELDS, AV_SLOTS
+from merge_marl.sim.observation import AV_EGO_FIELDS, AV_SLOT_FIELDS, AV_SLOTS, ID_STRIDE
 
 
 @dataclass(frozen=True)
@@ -36,10 +42,18 @@ class Observed:
     y: float
     conv_remaining: float
     merged: bool
-    ids: np.ndarray  # MV indices (int)
-    mv_s: np.ndarray
+    ids: np.ndarray  # observation ids (int): the MV number k of mv_k; merged ramp vehicles
+    mv_s: np.ndarray  # 100000 + k (av_k), 200000 + k (hv_k)
     mv_v: np.ndarray
     mv_a: np.ndarray
+    #: ``(s, v, a)`` of the ramp vehicle directly ahead in the ramp lane, None when there is none
+    ramp_leader: tuple[float, float, float] | None = None
+
+    @property
+    def main_road(self) -> np.ndarray:
+        """Which observed vehicles are main-road vehicles (MVs), the only ones an AV plays
+        its merging game against (merged ramp vehicles do not react as MVs do)."""
+        return self.ids < ID_STRIDE
 
 
 def unpack_av_obs(obs: np.ndarray) -> Observed:
@@ -48,9 +62,11 @@ def unpack_av_obs(obs: np.ndarray) -> Observed:
     slots = obs[len(AV_EGO_FIELDS):].reshape(AV_SLOTS, len(AV_SLOT_FIELDS))
     present = slots[:, 0] > 0.5
     rows = slots[present]
+    lead = (float(obs[7]), float(obs[8]), float(obs[9])) if obs[6] > 0.5 else None
     return Observed(s=float(obs[0]), v=float(obs[1]), a=float(obs[2]), y=float(obs[3]),
                     conv_remaining=float(obs[4]), merged=bool(obs[5] > 0.5),
-                    ids=rows[:, 1].astype(int), mv_s=rows[:, 2], mv_v=rows[:, 3], mv_a=rows[:, 4])
+                    ids=rows[:, 1].astype(int), mv_s=rows[:, 2], mv_v=rows[:, 3],
+                    mv_a=rows[:, 4], ramp_leader=lead)
 
 
 def reachable_arrival(d: float, v: float, accel: float, v_des: float) -> float:
@@ -108,7 +124,7 @@ class PriorityQueue:
             return None
         t_av, t_mv = self.arrivals(o)
         not_yielded = np.array([i not in self.yielded for i in o.ids.tolist()], dtype=bool)
-        candidates = (t_mv > t_av) & not_yielded
+        candidates = (t_mv > t_av) & not_yielded & o.main_road
         if not candidates.any():
             return None
         return int(o.ids[candidates][np.argmin(t_mv[candidates])])
@@ -125,3 +141,18 @@ class PriorityQueue:
         ahead_t = [keys[f"mv_{i}"] for i in self.yielded if f"mv_{i}" in keys]
         keys["av_0"] = max([t_av, *[t + 1e-9 for t in ahead_t]])
         return sorted(keys, key=lambda a: (keys[a], a))
+
+
+def ramp_leader_cap(o: Observed, headway: float, v0: float) -> float:
+    """The IDM acceleration (m/s^2) toward the AV's ramp leader (the ramp vehicle directly
+    ahead of it in the ramp lane), ``inf`` when there is none: every AV planner caps its
+    command with it, so ramp vehicles follow each other (IDM: ``a_max`` 1.5 m/s^2, ``b`` 2
+    m/s^2, ``s0`` 2 m, desired speed ``v0`` (m/s), time headway ``headway`` (s))."""
+    if o.ramp_leader is None or o.merged:
+        return math.inf
+    from merge_marl.sim.idm import IDMParams, idm_acceleration
+    from merge_marl.sim.road import VEHICLE_LENGTH
+
+    s, v, _ = o.ramp_leader
+    return float(idm_acceleration(o.v, s - o.s - VEHICLE_LENGTH, o.v - v, headway,
+                                  IDMParams(v0=v0)))

@@ -17,9 +17,18 @@ space per vehicle is therefore ``s_e(v, E[T]) + L`` and the lane's flow is
 ``equilibrium_flow(v, E[T])`` (the harmonic mean of the vehicles' own flows). With the mix's
 ``E[T] = 1.5188 s`` (the clip at 0.5 s lifts it above 1.5) and the section-6 IDM that is
 **1,385 veh/h** at 7.9 m/s (``lane_capacity(1.5)`` is 1,396 veh/h; the plan's 1,730 drops the
-free-road term). 1,250 veh/h would be 90% of it. The presets keep the plan's 4:1 main:ramp
-ratio at **800 + 200 = 1,000 veh/h, 72.2%** of the capacity (:func:`demand_fraction`): downstream
-of the merge the one main lane carries both streams.
+free-road term). 1,250 veh/h would be 90% of it. The presets carry **760 + 240 = 1,000 veh/h,
+72.2%** of the capacity (:func:`demand_fraction`): downstream of the merge the one main lane
+carries both streams. The split (the plan's was 4:1) gives 8 ramp arrivals in 120 s, so the
+presets' AV shares 10/25/33/100% are 1, 2, 3 and 8 AVs; with 7 (a 4:1 split of the same total:
+800 + 200) the 25% and 33% presets would both have 2.
+
+**Exact counts.** An episode's arrival counts are fixed, ``round(flow * duration / 3600)`` per
+entry (25 and 8 for the presets), at random times (sorted uniform draws: a Poisson process
+conditioned on its count), and the initial main road holds a fixed number of vehicles
+(:func:`initial_count`). So every episode of a scenario has the same vehicles by name, which is
+what PettingZoo's ``possible_agents`` promises (fixed, and every one of them appears: the API
+tests warn otherwise), nothing is ever dropped, and the flows are exact up to rounding.
 """
 
 from __future__ import annotations
@@ -37,16 +46,15 @@ from merge_marl.sim.scenario import ScenarioError
 if TYPE_CHECKING:  # idm imports Numba: loaded lazily, inside the functions that need it
     from merge_marl.sim.idm import IDMParams
 
-#: Preset main-road and ramp demand (veh/h): 4:1, total 72% of the mix's capacity (see above).
-MAIN_FLOW: float = 800.0
-RAMP_FLOW: float = 200.0
+#: Preset main-road and ramp demand (veh/h): total 72% of the mix's capacity (see above); 25 and
+#: 8 arrivals in a 120 s episode, so the four AV shares give 1, 2, 3 and 8 AVs.
+MAIN_FLOW: float = 760.0
+RAMP_FLOW: float = 240.0
 #: Default road extents (m): main-road entry upstream of the merge point, ramp entry upstream
 #: of it, and the exit downstream of it (past the 100 m convergence area).
 ENTRY_LENGTH: float = 300.0
 RAMP_LENGTH: float = 150.0
 EXIT_LENGTH: float = 250.0
-#: Tail probability that a preset episode's arrivals exceed the agent pool (:func:`pool_size`).
-POOL_TAIL: float = 1e-6
 #: Longest accepted road extent (m) and episode (s, as for the Table II scenarios).
 MAX_LENGTH: float = 5000.0
 MAX_DURATION: float = 600.0
@@ -220,20 +228,20 @@ def _equilibrium_gap(v: float, T: np.ndarray | float, p: IDMParams) -> np.ndarra
 
 
 # --------------------------------------------------------------------------- initial state
-def _max_initial(demand: InflowDemand, p: IDMParams, v_e: float) -> int:
-    """Most main-road vehicles :func:`steady_state` can place: every gap the shortest one
-    (headway at the clip's low end) over ``entry_length + exit_length``."""
+def initial_count(demand: InflowDemand, params: IDMParams | None = None) -> int:
+    """Main-road vehicles on the road at ``t = 0``: the equilibrium density ``main_flow /
+    (3600 v_e)`` times the main road's length ``entry_length + exit_length``, rounded (11 for
+    the presets: 0.0184 veh/m over 550 m)."""
     if demand.main_flow == 0:
         return 0
-    pitch = road.VEHICLE_LENGTH + float(_equilibrium_gap(v_e, demand.headway_clip[0], p))
-    return math.floor((demand.entry_length + demand.exit_length) / pitch) + 1
+    density = demand.main_flow / (3600.0 * equilibrium_speed(demand, params))
+    return round(density * (demand.entry_length + demand.exit_length))
 
 
 def steady_state(demand: InflowDemand, rng: np.random.Generator,
                  params: IDMParams | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The main-road vehicles present at ``t = 0``: ``(s (m), v (m/s), headway (s))``, rearmost
-    first (as ``mv_0`` in the Table II scenarios), every ``s`` in ``[-entry_length,
-    exit_length)``.
+    first (as ``mv_0`` in the Table II scenarios), :func:`initial_count` of them.
 
     The road is at the demand's equilibrium: every vehicle drives at :func:`equilibrium_speed`
     ``v_e`` and sits exactly its own IDM equilibrium gap ``s_e(v_e, T_i)`` behind its leader,
@@ -242,24 +250,24 @@ def steady_state(demand: InflowDemand, rng: np.random.Generator,
     state by construction, where Flow runs warm-up steps that are not part of the episode to
     get there. (One spacing for all would put every driver with ``T_i > E[T]`` closer than its
     equilibrium gap, braking at ``t = 0``.) The mean spacing between fronts is
-    ``3600 v_e / main_flow`` m, so the placed road carries ``main_flow`` in expectation. Random
-    phase: the front vehicle sits ``U(0, 1]`` mean spacings upstream of the exit.
-    ``ScenarioError`` if ``main_flow`` is not below the mix's capacity; no vehicles without
-    main-road flow."""
+    ``3600 v_e / main_flow`` m, so the road carries ``main_flow`` in expectation. Random
+    phase: the rearmost vehicle sits ``U(0, 1]`` mean spacings downstream of the entry (the
+    count is fixed, so the front's position varies with the headways: a front vehicle placed
+    at or past the exit leaves after the first step; the stretch before the exit may be
+    emptier; both are downstream of the convergence area). ``ScenarioError`` if
+    ``main_flow`` is not below the mix's capacity; no vehicles without main-road flow."""
     p = _idm_params(params)
-    v_e = equilibrium_speed(demand, params)
-    n_max = _max_initial(demand, p, v_e)
-    if n_max == 0:
+    n = initial_count(demand, params)
+    if n == 0:
         empty = np.zeros(0)
         return empty, empty.copy(), empty.copy()
+    v_e = equilibrium_speed(demand, params)
     spacing = 3600.0 * v_e / demand.main_flow
-    front = demand.exit_length - (1.0 - rng.random()) * spacing
-    headway = sample_headways(demand, n_max, rng)  # front vehicle first
-    pitch = road.VEHICLE_LENGTH + _equilibrium_gap(v_e, headway, p)
-    s = front - np.concatenate(([0.0], np.cumsum(pitch[1:])))  # follower k behind k - 1
-    keep = s >= -demand.entry_length
-    s, headway = s[keep][::-1], headway[keep][::-1]
-    return s, np.full(len(s), v_e), headway
+    rear = -demand.entry_length + (1.0 - rng.random()) * spacing
+    headway = sample_headways(demand, n, rng)  # rearmost vehicle first
+    pitch = road.VEHICLE_LENGTH + _equilibrium_gap(v_e, headway[:-1], p)  # own gap to leader
+    s = rear + np.concatenate(([0.0], np.cumsum(pitch)))  # vehicle k + 1 ahead of k
+    return s, np.full(n, v_e), headway
 
 
 # --------------------------------------------------------------------------- arrivals
@@ -300,25 +308,29 @@ def av_count(av_share: float, n_ramp: int) -> int:
     return max(1, round(av_share * n_ramp))
 
 
-def _poisson_times(flow: float, duration: float, rng: np.random.Generator) -> np.ndarray:
-    count = rng.poisson(flow * duration / 3600.0)
-    return np.sort(rng.uniform(0.0, duration, count))
+def arrival_count(flow: float, duration: float) -> int:
+    """Arrivals at one entry in an episode: ``round(flow * duration / 3600)`` (``flow`` in
+    veh/h, ``duration`` in s; Python's rounding)."""
+    return round(flow * duration / 3600.0)
+
+
+def _arrival_times(flow: float, duration: float, rng: np.random.Generator) -> np.ndarray:
+    return np.sort(rng.uniform(0.0, duration, arrival_count(flow, duration)))
 
 
 def sample_arrivals(demand: InflowDemand, rng: np.random.Generator) -> Arrivals:
     """The episode's arrivals, everything from ``rng`` (same seed, same arrays).
 
-    Each entry is a Poisson process at its flow: the count is ``Poisson(flow * duration /
-    3600)`` and, given the count, the times are sorted ``U(0, duration)`` draws, which is the
-    same law as exponential inter-arrival times. Poisson arrivals are burstier than the lane's
-    equilibrium; :func:`entry_is_clear` meters them (an arrival that finds the entry blocked
-    waits in a queue). The AVs are the first :func:`av_count` ramp arrivals of a random
-    permutation drawn last: for one seed, every AV share sees the same arrivals and headways,
-    and a larger share's AVs include a smaller share's."""
+    Each entry gets :func:`arrival_count` arrivals at sorted ``U(0, duration)`` times: a
+    Poisson process conditioned on its count (module docstring). An arrival whose entry is
+    occupied enters behind the last vehicle (:func:`insertion`). The AVs are the first
+    :func:`av_count` ramp arrivals of a random permutation drawn last: for one seed, every AV
+    share sees the same arrivals and headways, and a larger share's AVs include a smaller
+    share's."""
     duration = float(demand.duration_s)
-    main_times = _poisson_times(demand.main_flow, duration, rng)
+    main_times = _arrival_times(demand.main_flow, duration, rng)
     main_headway = sample_headways(demand, len(main_times), rng)
-    ramp_times = _poisson_times(demand.ramp_flow, duration, rng)
+    ramp_times = _arrival_times(demand.ramp_flow, duration, rng)
     ramp_headway = sample_headways(demand, len(ramp_times), rng)
     order = rng.permutation(len(ramp_times))
     ramp_is_av = np.zeros(len(ramp_times), dtype=bool)
@@ -327,45 +339,29 @@ def sample_arrivals(demand: InflowDemand, rng: np.random.Generator) -> Arrivals:
 
 
 # --------------------------------------------------------------------------- sizes
-def _poisson_bound(flow: float, duration: float) -> int:
-    """Smallest ``k`` with ``P(N > k) <= POOL_TAIL`` for ``N ~ Poisson(flow * duration /
-    3600)``."""
-    from scipy.stats import poisson
-
-    mu = flow * duration / 3600.0
-    return 0 if mu == 0 else int(poisson.ppf(1.0 - POOL_TAIL, mu))
-
-
 def pool_size(demand: InflowDemand, params: IDMParams | None = None) -> tuple[int, int]:
-    """Agent names an episode needs, ``(main road, ramp)``.
-
-    Main road: the most vehicles :func:`steady_state` can place (every gap the shortest, the
-    headway clip's low end) plus the Poisson quantile of the arrival count with tail
-    :data:`POOL_TAIL` = 1e-6 (``scipy.stats.poisson.ppf``); ramp: that quantile alone (the ramp
-    starts empty). An arrival beyond the pool is dropped, which happens in about one preset
-    episode in a million. The ramp pool splits into ``av_count(av_share, ramp)`` AV names and
-    the rest human ones: both counts are non-decreasing in the number of arrivals
-    (:func:`av_count`), so neither can run out first. 79 and 22 for the presets."""
-    p = _idm_params(params)
+    """Vehicles (agent names) of every episode of ``demand``, ``(main road, ramp)``: the
+    initial main road (:func:`initial_count`) plus the main-road arrivals, and the ramp
+    arrivals (:func:`arrival_count`); exact, since the counts are fixed. The ramp's split
+    into AVs and human drivers is :func:`av_count`. 36 and 8 for the presets (120 s)."""
     duration = float(demand.duration_s)
-    initial = _max_initial(demand, p, equilibrium_speed(demand, params))
-    return (initial + _poisson_bound(demand.main_flow, duration),
-            _poisson_bound(demand.ramp_flow, duration))
+    return (initial_count(demand, params) + arrival_count(demand.main_flow, duration),
+            arrival_count(demand.ramp_flow, duration))
 
 
 def road_capacity(demand: InflowDemand, params: IDMParams | None = None) -> int:
-    """Most vehicles on the modelled road at once, to size a fixed-capacity batched core.
+    """Vehicle slots of the batched core for ``demand``: one per vehicle of the episode
+    (:func:`pool_size`), 44 for the presets. A slot is inactive before its vehicle enters and
+    after it leaves; with no slot reuse a slot is a vehicle for the whole episode (the
+    trajectory's column). The jam bound of the modelled road, ``s0 + L`` = 7 m per vehicle on
+    both lanes (115 vehicles for the default extents), is larger; the step's cost grows
+    linearly with the slots (``benchmarks/core_scaling.py``)."""
+    return sum(pool_size(demand, params))
 
-    At the jam spacing ``s0 + L`` (7 m: a stopped IDM queue keeps ``s0``) the main road from
-    ``-entry_length`` to ``exit_length`` holds ``floor(length / 7) + 1`` vehicles and the ramp
-    lane with its acceleration lane, ``-ramp_length`` to ``CONV_LENGTH``, likewise; never more
-    than the pool (:func:`pool_size`), since arrivals beyond it are dropped. 101 for the
-    presets (the pool binds; the jam bound is 115). Queued arrivals are not on the road."""
-    p = _idm_params(params)
-    jam = p.s0 + road.VEHICLE_LENGTH
-    main = math.floor((demand.entry_length + demand.exit_length) / jam) + 1
-    ramp = math.floor((demand.ramp_length + road.CONV_LENGTH) / jam) + 1
-    return min(main + ramp, sum(pool_size(demand, params)))
+
+MAX_VEHICLES = 2000
+"""Most vehicles an inflow episode may have (:func:`road_capacity`); a larger demand is a
+``ScenarioError`` (flows times duration)."""
 
 
 # --------------------------------------------------------------------------- entry
@@ -392,17 +388,42 @@ def entry_is_clear(gap_m: np.ndarray | float, v_entrant: np.ndarray | float,
     return bool(ok) if ok.ndim == 0 else ok
 
 
+def insertion(entry_s: float, v_entry: float, last_s: float | None, last_v: float,
+              T: float, params: IDMParams | None = None) -> tuple[float, float]:
+    """Where and how fast an arriving vehicle enters its lane, ``(s (m), v (m/s))``.
+
+    ``entry_s`` the entry's position (m), ``v_entry`` the lane's entry speed (m/s), ``last_s`` /
+    ``last_v`` the centre position and speed of the rearmost vehicle already in the lane (None:
+    an empty lane), ``T`` the entrant's time headway (s). If the entry is clear at ``v_entry``
+    (:func:`entry_is_clear`) the vehicle enters there at that speed. Otherwise it enters at
+    ``v = min(v_entry, last_v)`` exactly its IDM desired gap behind the last vehicle (or at the
+    entry, if that is further back): the road continues upstream, so an arrival never waits off
+    the road, and its IDM acceleration at entry is ``-a_max (v / v0)^4 >= -1.5 m/s^2`` (the
+    interaction term is exactly 1): nobody brakes hard on entry."""
+    if last_s is None:
+        return float(entry_s), float(v_entry)
+    gap = last_s - entry_s - road.VEHICLE_LENGTH
+    if entry_is_clear(gap, v_entry, last_v, T, params):
+        return float(entry_s), float(v_entry)
+    v = min(float(v_entry), float(last_v))
+    behind = last_s - road.VEHICLE_LENGTH - float(desired_gap(v, last_v, T, params))
+    return float(min(entry_s, behind)), v
+
+
 __all__ = [
     "INFLOW_PRESETS",
     "MAIN_FLOW",
     "RAMP_FLOW",
     "Arrivals",
     "InflowDemand",
+    "arrival_count",
     "av_count",
     "demand_fraction",
     "desired_gap",
     "entry_is_clear",
     "equilibrium_speed",
+    "initial_count",
+    "insertion",
     "mean_headway",
     "mix_capacity",
     "pool_size",

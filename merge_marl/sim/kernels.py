@@ -11,9 +11,12 @@ Conventions are those of :mod:`merge_marl.sim.world` and :mod:`merge_marl.sim.ob
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
+from merge_marl import games
 from merge_marl.sim import road
 
 _TS = road.TS
@@ -22,12 +25,16 @@ _VY_MAX = road.VY_MAX
 _MAIN_Y = road.MAIN_LANE_Y
 _LANE = road.LANE_WIDTH
 _L = road.VEHICLE_LENGTH
+#: Observation id of a vehicle: ``kind * ID_STRIDE + number`` (``mv_7`` -> 7, ``av_2`` ->
+#: 100002, ``hv_3`` -> 200003); exact in float32.
+ID_STRIDE = 100000
 
 
 @njit(cache=True)
 def _sorted_indices(keys, mask, out_idx):
     """Write the indices ``i`` with ``mask[i]`` into ``out_idx`` sorted by ``(keys[i], i)``
-    (a stable insertion sort: N is at most ~21); return how many there are."""
+    (a stable insertion sort: linear for the nearly sorted rows of a traffic stream, quadratic
+    at worst, fine for the ~50 vehicles of an inflow episode); return how many there are."""
     m = 0
     for i in range(keys.shape[0]):
         if mask[i]:
@@ -41,28 +48,54 @@ def _sorted_indices(keys, mask, out_idx):
 
 
 @njit(cache=True)
-def neighbours(s, active, merged, leader, follower):
-    """Fill ``leader``/``follower`` ``(B, N)`` with the main-lane neighbours (-1 = none)."""
-    B, N = s.shape
-    order = np.empty(N, dtype=np.int64)
-    main = np.empty(N, dtype=np.bool_)
-    for b in range(B):
-        for i in range(N):
-            main[i] = active[b, i]
-            leader[b, i] = -1
-            follower[b, i] = -1
-        main[0] = merged[b]
-        m = _sorted_indices(s[b], main, order)
-        for k in range(m - 1):
-            leader[b, order[k]] = order[k + 1]
-            follower[b, order[k + 1]] = order[k]
+def _link(order, m, b, leader, follower):
+    for k in range(m - 1):
+        leader[b, order[k]] = order[k + 1]
+        follower[b, order[k + 1]] = order[k]
 
 
 @njit(cache=True)
-def step(s, v, a, y, vy, active, step_count, conv_length, merged, collided, merge_failed,
-         merge_step, leader, follower, crashed, accel, lateral_speed):
+def neighbours(s, active, ramp, merged, leader, follower, ramp_leader, ramp_follower):
+    """Fill the main-lane ``leader``/``follower`` and the ramp lane's ``ramp_leader`` /
+    ``ramp_follower`` ``(B, N)`` (-1 = none). The main lane holds every active vehicle with
+    ``merged`` (main-road vehicles always), the ramp lane every active unmerged ramp vehicle."""
+    B, N = s.shape
+    order = np.empty(N, dtype=np.int64)
+    main = np.empty(N, dtype=np.bool_)
+    side = np.empty(N, dtype=np.bool_)
+    for b in range(B):
+        n_side = 0
+        for i in range(N):
+            main[i] = active[b, i] and merged[b, i]
+            side[i] = active[b, i] and ramp[b, i] and not merged[b, i]
+            n_side += side[i]
+            leader[b, i] = -1
+            follower[b, i] = -1
+            ramp_leader[b, i] = -1
+            ramp_follower[b, i] = -1
+        m = _sorted_indices(s[b], main, order)
+        _link(order, m, b, leader, follower)
+        if n_side > 1:
+            m = _sorted_indices(s[b], side, order)
+            _link(order, m, b, ramp_leader, ramp_follower)
+
+
+@njit(cache=True)
+def _collide(s, b, leader, crashed):
+    for i in range(s.shape[1]):
+        j = leader[b, i]
+        if j >= 0 and s[b, j] - s[b, i] - _L < 0.0:
+            crashed[b, i] = True
+            crashed[b, j] = True
+
+
+@njit(cache=True)
+def step(s, v, a, y, vy, active, ramp, merged, merge_step, forced_stop, exited, crashed,
+         leader, follower, ramp_leader, ramp_follower, step_count, conv_length, exit_s,
+         wait_at_end, collided, merge_failed, accel, lateral_speed):
     """Advance every row one step in place (see :meth:`merge_marl.sim.world.World.step`)."""
     B, N = s.shape
+    any_exit = False
     for b in range(B):
         for i in range(N):
             if active[b, i]:
@@ -73,28 +106,44 @@ def step(s, v, a, y, vy, active, step_count, conv_length, merged, collided, merg
                 v[b, i] = v_new
             else:
                 a[b, i] = 0.0
-        lat = 0.0
-        if s[b, 0] >= 0.0:  # lateral motion only inside the convergence area
-            lat = min(max(lateral_speed[b], -_VY_MAX), _VY_MAX)
-        floor = _MAIN_Y if merged[b] else 0.0
-        y[b] = min(max(y[b] + lat * _TS, floor), _LANE)
-        vy[b] = lat
         step_count[b] += 1
-        if not merged[b] and y[b] >= _MAIN_Y:
-            merged[b] = True
-            merge_step[b] = step_count[b]
-    neighbours(s, active, merged, leader, follower)
-    for b in range(B):
         for i in range(N):
-            j = leader[b, i]
-            if j >= 0 and s[b, j] - s[b, i] - _L < 0.0:
-                crashed[b, i] = True
-                crashed[b, j] = True
+            if not (active[b, i] and ramp[b, i]):
+                continue
+            lat = 0.0
+            if s[b, i] >= 0.0:  # lateral motion only inside the convergence area
+                lat = min(max(lateral_speed[b, i], -_VY_MAX), _VY_MAX)
+            floor = _MAIN_Y if merged[b, i] else 0.0
+            y[b, i] = min(max(y[b, i] + lat * _TS, floor), _LANE)
+            vy[b, i] = lat
+            if not merged[b, i] and y[b, i] >= _MAIN_Y:
+                merged[b, i] = True
+                merge_step[b, i] = step_count[b]
+            if not merged[b, i] and s[b, i] >= conv_length[b]:
+                if wait_at_end[b]:  # the end of the lane stops it where it is
+                    a[b, i] -= v[b, i] / _TS
+                    v[b, i] = 0.0
+                    s[b, i] = conv_length[b]
+                    forced_stop[b, i] = True
+                else:
+                    merge_failed[b] = True
+        for i in range(N):
+            if active[b, i] and s[b, i] >= exit_s[b]:
+                any_exit = True
+    neighbours(s, active, ramp, merged, leader, follower, ramp_leader, ramp_follower)
+    for b in range(B):
+        _collide(s, b, leader, crashed)
+        _collide(s, b, ramp_leader, crashed)
         for i in range(N):
             if crashed[b, i]:
                 collided[b] = True
-        if not merged[b] and s[b, 0] >= conv_length[b]:
-            merge_failed[b] = True
+    if any_exit:  # vehicles past the exit leave the road after this step
+        for b in range(B):
+            for i in range(N):
+                if active[b, i] and s[b, i] >= exit_s[b]:
+                    active[b, i] = False
+                    exited[b, i] = True
+        neighbours(s, active, ramp, merged, leader, follower, ramp_leader, ramp_follower)
 
 
 @njit(cache=True)
@@ -113,52 +162,104 @@ def _neighbour_fields(out, k, s, v, a, b, j):
 
 
 @njit(cache=True)
-def mv_observations(s, v, a, y, merged, leader, follower, out):
-    """Fill ``out`` ``(B, N - 1, 17)`` with every MV slot's observation."""
+def challenger(s, v, active, ramp, merged, b, i, v_min):
+    """The ramp vehicle main-road vehicle ``i`` of row ``b`` reacts to (-1: none), by motion and
+    signal only. Among the signalling (active, unmerged) ramp vehicles, with arrival times at
+    their conflict points at current speeds (floored at ``v_min``), as the MV model projects
+    them: the latest one to arrive before the MV (directly ahead of it in arrival order); if
+    none arrives before it, the first to arrive after it. With no signalling ramp vehicle, the
+    merged ramp vehicle nearest to it (its signal off). With one ramp vehicle, that vehicle."""
+    N = s.shape[1]
+    best_before, t_before = -1, -math.inf
+    best_after, t_after = -1, math.inf
+    nearest, d_near = -1, math.inf
+    for c in range(N):
+        if not (active[b, c] and ramp[b, c]):
+            continue
+        if merged[b, c]:
+            d = abs(s[b, c] - s[b, i])
+            if d < d_near:
+                nearest, d_near = c, d
+            continue
+        conflict = games.conflict_point(s[b, c])
+        t_c = (conflict - s[b, c]) / max(v[b, c], v_min)
+        t_i = (conflict - s[b, i]) / max(v[b, i], v_min)
+        if t_c < t_i:
+            if t_c > t_before:
+                best_before, t_before = c, t_c
+        elif t_c < t_after:
+            best_after, t_after = c, t_c
+    if best_before >= 0:
+        return best_before
+    if best_after >= 0:
+        return best_after
+    return nearest
+
+
+@njit(cache=True)
+def mv_observations(s, v, a, y, active, ramp, merged, leader, follower, v_min, out):
+    """Fill ``out`` ``(B, N, 17)`` with the MV observation of every main-road slot (ramp slots:
+    zeros). The "AV" fields are those of the vehicle's :func:`challenger`."""
     B, N = s.shape
     for b in range(B):
-        signal = 0.0 if merged[b] else 1.0
-        for i in range(1, N):
-            o = out[b, i - 1]
+        for i in range(N):
+            o = out[b, i]
+            if ramp[b, i]:
+                o[:] = 0.0
+                continue
             o[0] = s[b, i]
             o[1] = v[b, i]
             o[2] = a[b, i]
             _neighbour_fields(o, 3, s, v, a, b, leader[b, i])
             _neighbour_fields(o, 7, s, v, a, b, follower[b, i])
-            o[11] = s[b, 0]
-            o[12] = v[b, 0]
-            o[13] = a[b, 0]
-            o[14] = y[b]
-            o[15] = signal
-            o[16] = 1.0 - signal
+            c = challenger(s, v, active, ramp, merged, b, i, v_min) if active[b, i] else -1
+            if c >= 0:
+                signal = 0.0 if merged[b, c] else 1.0
+                o[11] = s[b, c]
+                o[12] = v[b, c]
+                o[13] = a[b, c]
+                o[14] = y[b, c]
+                o[15] = signal
+                o[16] = 1.0 - signal
+            else:
+                for k in range(11, 17):
+                    o[k] = 0.0
 
 
 @njit(cache=True)
-def av_observations(s, v, a, y, merged, active, conv_length, n_slots, out):
-    """Fill ``out`` ``(B, 6 + 5 n_slots)``: AV ego fields, then the ``n_slots`` nearest active
-    MVs by ``|s_mv - s_av|`` (ties by index), nearest first, as [1, id, s, v, a]; zeros pad."""
+def av_observations(s, v, a, y, active, merged, kind, number, ramp_leader, conv_length,
+                    egos, n_slots, out):
+    """Fill ``out`` ``(B, E, 10 + 5 n_slots)`` with the AV observation of vehicle ``egos[b, e]``
+    (-1: zeros): ego fields, its ramp leader, then the ``n_slots`` nearest other main-lane
+    vehicles by ``|s_j - s_ego|`` (ties by index), nearest first, as [1, id, s, v, a] with
+    ``id = kind * ID_STRIDE + number``; zeros pad."""
     B, N = s.shape
     order = np.empty(N, dtype=np.int64)
     dist = np.empty(N, dtype=np.float64)
-    mvs = np.empty(N, dtype=np.bool_)
+    lane = np.empty(N, dtype=np.bool_)
     for b in range(B):
-        o = out[b]
-        o[:] = 0.0
-        o[0] = s[b, 0]
-        o[1] = v[b, 0]
-        o[2] = a[b, 0]
-        o[3] = y[b]
-        o[4] = conv_length[b] - s[b, 0]
-        o[5] = 1.0 if merged[b] else 0.0
-        for i in range(N):
-            mvs[i] = i > 0 and active[b, i]
-            dist[i] = abs(s[b, i] - s[b, 0])
-        m = _sorted_indices(dist, mvs, order)
-        for k in range(min(m, n_slots)):
-            i = order[k]
-            base = 6 + 5 * k
-            o[base] = 1.0
-            o[base + 1] = i - 1
-            o[base + 2] = s[b, i]
-            o[base + 3] = v[b, i]
-            o[base + 4] = a[b, i]
+        for e in range(egos.shape[1]):
+            o = out[b, e]
+            o[:] = 0.0
+            g = egos[b, e]
+            if g < 0:
+                continue
+            o[0] = s[b, g]
+            o[1] = v[b, g]
+            o[2] = a[b, g]
+            o[3] = y[b, g]
+            o[4] = conv_length[b] - s[b, g]
+            o[5] = 1.0 if merged[b, g] else 0.0
+            _neighbour_fields(o, 6, s, v, a, b, ramp_leader[b, g])
+            for i in range(N):
+                lane[i] = i != g and active[b, i] and merged[b, i]
+                dist[i] = abs(s[b, i] - s[b, g])
+            m = _sorted_indices(dist, lane, order)
+            for k in range(min(m, n_slots)):
+                i = order[k]
+                base = 10 + 5 * k
+                o[base] = 1.0
+                o[base + 1] = kind[b, i] * ID_STRIDE + number[b, i]
+                o[base + 2] = s[b, i]
+                o[base + 3] = v[b, i]
+                o[base + 4] = a[b, i]

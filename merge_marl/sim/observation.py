@@ -4,12 +4,17 @@ Every agent observes a flat ``float32`` vector. Positions ``s`` are absolute, in
 vehicle's own lane with the merge point at 0 (the AV's ``s`` is its projected position on the
 main road); speeds in m/s; accelerations in m/s^2 (the one applied in the last step).
 
-**AV** (``av_0``), length ``6 + 5 * K`` (``K = AV_SLOTS = 10``)::
+**AV** (``av_k``; the layout of a human ramp driver's policy too), length ``10 + 5 * K``
+(``K = AV_SLOTS = 10``)::
 
     0 s   1 v   2 a   3 y (lateral offset, m)   4 conv_remaining (m to the end of the
     convergence area)   5 merged (0/1)
-    then K slots, the nearest MVs by |s_mv - s_av|, nearest first, each
-    [present (0/1), id (MV index i of mv_i), s, v, a]; absent slots are all zero.
+    6 ramp_leader_present  7 ramp_leader_s  8 ramp_leader_v  9 ramp_leader_a  (the ramp
+      vehicle directly ahead in the ramp lane, while both are unmerged; merge_v2)
+    then K slots, the nearest other main-lane vehicles by |s_j - s_av| (MVs, and ramp vehicles
+    that have merged), nearest first, each [present (0/1), id, s, v, a]; absent slots are all
+    zero. ``id = kind * 100000 + number``: the MV number k of mv_k (kind 0), 100000 + k for
+    av_k, 200000 + k for hv_k (:func:`slot_agent`).
 
 **MV** (``mv_i``), length 17::
 
@@ -18,7 +23,10 @@ main road); speeds in m/s; accelerations in m/s^2 (the one applied in the last s
     7 follower_present 8 follower_s 9 follower_v 10 follower_a  the AV counts once merged)
     11 av_s  12 av_v  13 av_a  14 av_y  15 av_signal  16 av_in_main
 
-``av_signal`` is the AV's turn signal: on (1) while the AV has not yet merged. No field reveals a
+The "AV" fields (11-16) are those of the ramp vehicle the MV reacts to, its *challenger*
+(:func:`merge_marl.sim.kernels.challenger`: by motion and signal only, never by who drives;
+with one ramp vehicle, as in the paper, that vehicle); zeros when there is no ramp vehicle.
+``av_signal`` is its turn signal: on (1) while it has not yet merged. No field reveals a
 driving style: planners work only from what their agent observes.
 """
 
@@ -29,11 +37,13 @@ from typing import Any
 
 import numpy as np
 
+from merge_marl import games
 from merge_marl.sim import kernels
-from merge_marl.sim.world import World
+from merge_marl.sim.world import ID_STRIDE, KIND_NAMES, World
 
 AV_SLOTS = 10
-AV_EGO_FIELDS = ("s", "v", "a", "y", "conv_remaining", "merged")
+AV_EGO_FIELDS = ("s", "v", "a", "y", "conv_remaining", "merged", "ramp_leader_present",
+                 "ramp_leader_s", "ramp_leader_v", "ramp_leader_a")
 AV_SLOT_FIELDS = ("present", "id", "s", "v", "a")
 AV_OBS_DIM = len(AV_EGO_FIELDS) + len(AV_SLOT_FIELDS) * AV_SLOTS
 
@@ -49,27 +59,41 @@ _MV_FLAGS = ("leader_present", "follower_present", "av_signal", "av_in_main")
 
 
 def mv_observations(world: World, dtype: type = np.float64) -> np.ndarray:
-    """``(B, N - 1, MV_OBS_DIM)`` observations of every MV slot (padding included), computed in
+    """``(B, N, MV_OBS_DIM)`` MV observations of every slot (ramp slots: zeros), computed in
     float64 and stored as ``dtype`` (float32: what the envs hand out, rounded to nearest)."""
     B, N = world.s.shape
-    out = np.empty((B, N - 1, MV_OBS_DIM), dtype=dtype)
-    kernels.mv_observations(world.s, world.v, world.a, world.y, world.merged, world.leader,
-                             world.follower, out)
+    out = np.empty((B, N, MV_OBS_DIM), dtype=dtype)
+    kernels.mv_observations(world.s, world.v, world.a, world.y, world.active, world.ramp,
+                            world.merged, world.leader, world.follower, games.V_MIN, out)
     return out
 
 
-def av_observations(world: World, dtype: type = np.float64) -> np.ndarray:
-    """``(B, AV_OBS_DIM)`` observations of the AV, stored as ``dtype`` (see
-    :func:`mv_observations`)."""
-    out = np.empty((world.s.shape[0], AV_OBS_DIM), dtype=dtype)
-    kernels.av_observations(world.s, world.v, world.a, world.y, world.merged, world.active,
-                             world.conv_length, AV_SLOTS, out)
-    return out
+def av_observations(world: World, dtype: type = np.float64,
+                    egos: np.ndarray | None = None) -> np.ndarray:
+    """AV observations stored as ``dtype`` (see :func:`mv_observations`): of slot 0 (the
+    Table II AV), ``(B, AV_OBS_DIM)``, or with ``egos`` ``(B, E)`` (slot indices, -1 for
+    none: zeros) of those slots, ``(B, E, AV_OBS_DIM)``."""
+    B = world.s.shape[0]
+    ego = np.zeros((B, 1), dtype=np.int64) if egos is None else \
+        np.ascontiguousarray(egos, dtype=np.int64)
+    out = np.empty((B, ego.shape[1], AV_OBS_DIM), dtype=dtype)
+    kernels.av_observations(world.s, world.v, world.a, world.y, world.active, world.merged,
+                            world.kind, world.number, world.ramp_leader, world.conv_length,
+                            ego, AV_SLOTS, out)
+    return out[:, 0] if egos is None else out
+
+
+def slot_agent(obs_id: float) -> str:
+    """The agent id an AV observation slot's ``id`` names (``7`` -> ``mv_7``, ``100002`` ->
+    ``av_2``, ``200003`` -> ``hv_3``)."""
+    kind, number = divmod(int(obs_id), ID_STRIDE)
+    return f"{KIND_NAMES[kind]}_{number}"
 
 
 def is_av(agent: str) -> bool:
-    """True for the AV's agent id (``av_0``)."""
-    return agent.startswith("av_")
+    """True for an agent that observes the AV layout: an AV (``av_k``) or a human ramp driver
+    (``hv_k``)."""
+    return agent.startswith(("av_", "hv_"))
 
 
 class ObsView(Mapping):
@@ -102,8 +126,9 @@ class ObsView(Mapping):
 def decode(agent: str, obs: np.ndarray) -> dict[str, Any]:
     """The named view of one agent's observation.
 
-    AV: the ego fields plus ``"mvs"``, a list of dicts (``id``, ``s``, ``v``, ``a``) of the
-    present slots, nearest first. MV: a dict of :data:`MV_FIELDS` with booleans for the flags.
+    AV (and human ramp driver): the ego fields plus ``"mvs"``, a list of dicts (``id``,
+    ``agent``, ``s``, ``v``, ``a``) of the present main-lane slots, nearest first. MV: a dict
+    of :data:`MV_FIELDS` with booleans for the flags.
     """
     obs = np.asarray(obs, dtype=float)
     if is_av(agent):
@@ -112,10 +137,11 @@ def decode(agent: str, obs: np.ndarray) -> dict[str, Any]:
         values = obs.tolist()
         view: dict[str, Any] = dict(zip(AV_EGO_FIELDS, values, strict=False))
         view["merged"] = values[5] > 0.5
+        view["ramp_leader_present"] = values[6] > 0.5
         width = len(AV_SLOT_FIELDS)
         rows = (values[j:j + width] for j in range(len(AV_EGO_FIELDS), AV_OBS_DIM, width))
         view["mvs"] = [
-            {"id": int(r[1]), "agent": f"mv_{int(r[1])}", "s": r[2], "v": r[3], "a": r[4]}
+            {"id": int(r[1]), "agent": slot_agent(r[1]), "s": r[2], "v": r[3], "a": r[4]}
             for r in rows if r[0] > 0.5
         ]
         return view
@@ -126,4 +152,4 @@ def decode(agent: str, obs: np.ndarray) -> dict[str, Any]:
         for flag in _MV_FLAGS:
             view[flag] = view[flag] > 0.5
         return view
-    raise ValueError(f"unknown agent {agent!r}: expected 'av_0' or 'mv_<i>'")
+    raise ValueError(f"unknown agent {agent!r}: expected 'av_<k>', 'hv_<k>' or 'mv_<k>'")

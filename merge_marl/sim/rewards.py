@@ -5,8 +5,9 @@ Per agent per step (RL convenience; benchmark scoring never uses rewards):
 
     r = W_PROGRESS * min(v, SPEED_CAP) * Ts - W_JERK * jerk^2 * Ts
         + R_COLLISION   if the vehicle is part of a collision this step
-        + R_MERGED      (AV only) on the step it merges
-        + R_MERGE_FAILED (AV only) on a merge failure
+        + R_MERGED      (ramp vehicles only: AVs, human ramp drivers) on the step it merges
+        + R_MERGE_FAILED (ramp vehicles only) on the step it reaches the end of the convergence
+                         area unmerged (a merge failure; in the inflow family, a forced stop)
 
 ``v`` in m/s, ``jerk = (a - a_before) / Ts`` in m/s^3. Progress is capped at ``SPEED_CAP``:
 without the cap, the reward paid for speed without limit and a trained AV merged at ~100 m/s.
@@ -43,9 +44,10 @@ def vehicle_reward(v: float, a: float, a_before: float, crashed: bool, newly_mer
 
 
 @njit(cache=True)
-def agent_rewards(v, a, a_before, crashed, newly_merged, merge_failed, n, out):
-    """:func:`vehicle_reward` of the first ``n`` vehicles of one row (index 0 the AV, which
-    alone gets the merge terms) into ``out``: the PettingZoo env's per-agent rewards."""
-    for i in range(n):
-        out[i] = vehicle_reward(v[i], a[i], a_before[i], crashed[i], i == 0 and newly_merged,
-                                i == 0 and merge_failed)
+def slot_rewards(v, a, a_before, crashed, newly_merged, merge_failed, out):
+    """:func:`vehicle_reward` of every slot of one row into ``out`` (the PettingZoo env's
+    per-agent rewards): ``newly_merged`` / ``merge_failed`` ``(N,)`` are the ramp vehicles'
+    (AVs' and human ramp drivers') merge terms this step (False for main-road vehicles)."""
+    for i in range(v.shape[0]):
+        out[i] = vehicle_reward(v[i], a[i], a_before[i], crashed[i], newly_merged[i],
+                                merge_failed[i])

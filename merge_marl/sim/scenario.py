@@ -64,6 +64,7 @@ class ScenarioInstance:
     reaction_delay: float = human.REACTION_DELAY
     mv_rule: str = human.DECISION_RULES[0]
     response_lag: float = human.RESPONSE_LAG
+    n_av: int = 1
 
     @property
     def n_mv(self) -> int:
@@ -79,6 +80,18 @@ def _finite(x: Any) -> bool:
     return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
 
 
+#: Most AVs a Table II / random scenario may put on the ramp, and their spacing (m, centre to
+#: centre, each AV behind the previous one at the same speed).
+MAX_AV = 10
+AV_SPACING = 30.0
+
+
+def av_positions(first_s: float, n_av: int) -> np.ndarray:
+    """Ramp positions (m) of ``n_av`` AVs, the first at ``first_s``, each :data:`AV_SPACING`
+    m behind the previous one."""
+    return first_s - AV_SPACING * np.arange(n_av)
+
+
 def _validate_common(sc: Scenario | RandomScenario) -> None:
     _check(isinstance(sc.name, str) and sc.name != "", "name", sc.name,
            "must be a non-empty string")
@@ -86,6 +99,8 @@ def _validate_common(sc: Scenario | RandomScenario) -> None:
            "must be in (0, 600] s")
     _check(_finite(sc.conv_length) and 10 <= sc.conv_length <= 1000, "conv_length",
            sc.conv_length, "must be in [10, 1000] m")
+    _check(isinstance(sc.n_av, int) and not isinstance(sc.n_av, bool)
+           and 0 <= sc.n_av <= MAX_AV, "n_av", sc.n_av, f"must be an integer in [0, {MAX_AV}]")
     lo, hi = sc.headway_clip
     _check(_finite(lo) and _finite(hi) and 0.1 <= lo <= hi <= 10, "headway_clip",
            sc.headway_clip, "must be (lo, hi) with 0.1 <= lo <= hi <= 10 s")
@@ -100,8 +115,10 @@ def _validate_common(sc: Scenario | RandomScenario) -> None:
 @dataclass(frozen=True, kw_only=True)
 class _CommonFields:
     """Fields every scenario family has (keyword-only): ``duration_s`` (s), ``conv_length``
-    (m), ``headway_clip`` (s) and the built-in drivers' ``reaction_delay`` (s), ``mv_rule``
-    and ``response_lag`` (s) (:mod:`merge_marl.sim.human`)."""
+    (m), ``headway_clip`` (s), the built-in drivers' ``reaction_delay`` (s), ``mv_rule``
+    and ``response_lag`` (s) (:mod:`merge_marl.sim.human`), and ``n_av``, the AVs on the ramp
+    (0 to :data:`MAX_AV`; 1 in the paper): AV ``k > 0`` starts :data:`AV_SPACING` m behind AV
+    ``k - 1`` on the ramp at the same speed."""
 
     duration_s: float = 30.0
     conv_length: float = road.CONV_LENGTH
@@ -109,6 +126,8 @@ class _CommonFields:
     reaction_delay: float = human.REACTION_DELAY
     mv_rule: str = human.DECISION_RULES[0]
     response_lag: float = human.RESPONSE_LAG
+    n_av: int = 1
+
 
 #: Per-MV fields that accept one number for every MV.
 _PER_MV_BROADCAST = ("mv_speeds", "mv_headway_mean", "mv_headway_std")
@@ -187,12 +206,14 @@ class Scenario(_CommonFields):
         std = np.asarray(self.mv_headway_std, dtype=float)
         draws = rng.standard_normal(self.n_mv)  # always drawn: same stream for every layout
         headway = np.clip(mean + std * draws, *self.headway_clip)
-        s = np.concatenate(([-self.av_distance], -np.asarray(self.mv_distances, dtype=float)))
-        v = np.concatenate(([self.av_speed], np.asarray(self.mv_speeds, dtype=float)))
+        s = np.concatenate((av_positions(-self.av_distance, self.n_av),
+                            -np.asarray(self.mv_distances, dtype=float)))
+        v = np.concatenate((np.full(self.n_av, float(self.av_speed)),
+                            np.asarray(self.mv_speeds, dtype=float)))
         return ScenarioInstance(self.name, s, v, headway, omega_from_headway(headway),
                                 float(self.conv_length), float(self.duration_s),
                                 float(self.reaction_delay), self.mv_rule,
-                                float(self.response_lag))
+                                float(self.response_lag), self.n_av)
 
 
 @dataclass(frozen=True)
@@ -250,12 +271,12 @@ class RandomScenario(_CommonFields):
             d[i] = d[i + 1] + road.VEHICLE_LENGTH + 2.0 + v_mv[i] * headway[i] + extra[i]
         d_av = rng.uniform(*self.av_distance_range)
         v_av = rng.uniform(*self.speed_range)
-        s = np.concatenate(([-d_av], -d))
-        v = np.concatenate(([v_av], v_mv))
+        s = np.concatenate((av_positions(-d_av, self.n_av), -d))
+        v = np.concatenate((np.full(self.n_av, v_av), v_mv))
         return ScenarioInstance(self.name, s, v, headway, omega_from_headway(headway),
                                 float(self.conv_length), float(self.duration_s),
                                 float(self.reaction_delay), self.mv_rule,
-                                float(self.response_lag))
+                                float(self.response_lag), self.n_av)
 
 
 AnyScenario = Scenario | RandomScenario
@@ -278,22 +299,44 @@ SCENARIO_DESCRIPTIONS: dict[str, str] = {
 }
 
 
+#: Names of the inflow family's presets (defined in :mod:`merge_marl.sim.inflow_scenario`,
+#: loaded on first use: it needs SciPy).
+INFLOW_PRESET_NAMES = ("inflow-10", "inflow-25", "inflow-33", "inflow-100")
+
+
 def list_scenarios() -> list[str]:
-    """Names of the built-in scenarios."""
-    return list(PRESETS)
+    """Names of the built-in scenarios (Table II, random, then the inflow presets)."""
+    return [*PRESETS, *INFLOW_PRESET_NAMES]
+
+
+def scenario_description(name: str) -> str:
+    """A one-line description of a built-in scenario ('' for an unknown name)."""
+    if name in INFLOW_PRESET_NAMES:
+        from merge_marl.sim.inflow_scenario import INFLOW_DESCRIPTIONS
+        return INFLOW_DESCRIPTIONS[name]
+    return SCENARIO_DESCRIPTIONS.get(name, "")
+
+
+def is_inflow(sc: Any) -> bool:
+    """Whether ``sc`` is a scenario of the inflow family."""
+    from merge_marl.sim.inflow_scenario import InflowScenario
+    return isinstance(sc, InflowScenario)
 
 
 def _from_mapping(data: Mapping[str, Any], source: str) -> AnyScenario:
     data = dict(data)
     family = data.pop("family", "fixed")
-    cls: type[Scenario] | type[RandomScenario]
+    cls: Any
     if family == "fixed":
         cls = Scenario
     elif family == "random":
         cls = RandomScenario
+    elif family == "inflow":
+        from merge_marl.sim.inflow_scenario import InflowScenario
+        cls = InflowScenario
     else:
-        raise ScenarioError(f"{source}: scenario field 'family' must be 'fixed' or 'random', "
-                            f"got {family!r}")
+        raise ScenarioError(f"{source}: scenario field 'family' must be 'fixed', 'random' or "
+                            f"'inflow', got {family!r}")
     known = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - known)
     if unknown:
@@ -334,12 +377,16 @@ def get_scenario(spec: str | Path | Mapping[str, Any] | AnyScenario,
 
     ``overrides`` replace fields (e.g. ``duration_s=20``) and are validated like the rest.
     """
-    if isinstance(spec, Scenario | RandomScenario):
+    if isinstance(spec, Scenario | RandomScenario) or (
+            not isinstance(spec, str | Path | Mapping) and is_inflow(spec)):
         sc = spec
     elif isinstance(spec, Mapping):
         sc = _from_mapping(spec, "<mapping>")
     elif isinstance(spec, str) and spec in PRESETS:
         sc = PRESETS[spec]
+    elif isinstance(spec, str) and spec in INFLOW_PRESET_NAMES:
+        from merge_marl.sim.inflow_scenario import INFLOW_SCENARIOS
+        sc = INFLOW_SCENARIOS[spec]
     elif isinstance(spec, str | Path) and Path(spec).suffix in (".toml", ".json"):
         sc = load_scenario(spec)
     else:

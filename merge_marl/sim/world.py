@@ -1,20 +1,35 @@
 """The batched physics core: one implementation for the PettingZoo env (B = 1) and the vector env.
 
-All state lives in NumPy arrays with a leading batch dimension ``B``. Vehicle index 0 is the AV,
-indices ``1..n`` the MVs (``mv_0`` = index 1). Sub-environments with fewer MVs than the array
-width are padded with inactive slots (``active == False``), which never move, collide or appear
-in anyone's neighbourhood.
+All state lives in NumPy arrays with a leading batch dimension ``B`` and one slot per vehicle
+(``N`` slots). A slot is *active* while its vehicle is on the modelled road: inactive slots
+(padding of a smaller layout, vehicles that have not entered yet or have left) never move,
+collide or appear in anyone's neighbourhood.
+
+Vehicles are of two lanes of origin. **Main-road vehicles** (MVs) keep the main lane. **Ramp
+vehicles** (AVs and human ramp drivers, ``ramp == True``) start on the ramp, have a lateral
+offset ``y`` (m, from the ramp-lane centre toward the main lane, whose centre is at
+``LANE_WIDTH``) and merge. In the Table II scenarios the ramp vehicles are the AVs, slots
+``0..n_av - 1`` (slot 0 the AV of the paper), and the MVs follow (``mv_k`` = slot ``n_av + k``).
 
 Kinematics (the paper's Eq. "kinematics model", forward Euler, the same as the MPC's model):
 ``s += v * Ts`` then ``v = max(0, v + a * Ts)``, with ``a`` clipped to ``[A_MIN, A_MAX]``.
-The AV's lateral offset ``y`` moves as ``y += vy * Ts`` with ``|vy| <= VY_MAX``, only inside the
-convergence area (``0 <= s_av``; on the ramp there is no room to move sideways), clipped to
-``[0, LANE_WIDTH]`` and, once merged, to ``[MAIN_LANE_Y, LANE_WIDTH]`` (no returning to the ramp).
+A ramp vehicle's ``y`` moves as ``y += vy * Ts`` with ``|vy| <= VY_MAX``, only inside the
+convergence area (``0 <= s``; on the ramp there is no room to move sideways), clipped to
+``[0, LANE_WIDTH]`` and, once merged, to ``[MAIN_LANE_Y, LANE_WIDTH]`` (no returning to the
+ramp). Main-road vehicles sit at ``y = LANE_WIDTH``.
 
-Events, evaluated after each step: ``merged`` (the AV's ``y`` reached ``MAIN_LANE_Y``: it now
-occupies the main lane), ``collision`` (two rectangles in the same lane overlap, i.e. the
-centre distance of adjacent main-lane vehicles is below ``VEHICLE_LENGTH``), ``merge_failed`` (the
-AV reached the end of the convergence area without having merged).
+Lanes: the **main lane** holds every active vehicle with ``merged`` (main-road vehicles always;
+a ramp vehicle from the step its ``y`` reaches ``MAIN_LANE_Y``), ordered by ``s``
+(``leader``/``follower``); the **ramp lane** holds the active unmerged ramp vehicles
+(``ramp_leader``/``ramp_follower``): ramp vehicles follow each other on the ramp and in the
+convergence area until they merge.
+
+Events, evaluated after each step: ``merged`` (per ramp vehicle), ``collision`` (two rectangles
+in the same lane overlap: the centre distance of adjacent vehicles of either lane is below
+``VEHICLE_LENGTH``), the end of the convergence area (a ramp vehicle reaching ``conv_length``
+unmerged: a ``merge_failed`` episode in the Table II scenarios; with ``wait_at_end`` (the inflow
+family) the lane end stops it there, ``v = 0``, a ``forced_stop``), and the exit (a vehicle at or
+past ``exit_s`` leaves the road after the step: ``active`` cleared, ``exited`` set).
 """
 
 from __future__ import annotations
@@ -29,19 +44,39 @@ from merge_marl.sim.scenario import ScenarioInstance
 
 #: Position of inactive padding slots: far upstream, never in anyone's neighbourhood.
 _PARK = -1.0e6
+#: Vehicle kinds (``kind``): main-road vehicle, AV, human ramp driver; observation ids are
+#: ``kind * ID_STRIDE + number``.
+KIND_MV, KIND_AV, KIND_HV = 0, 1, 2
+KIND_NAMES = ("mv", "av", "hv")
+ID_STRIDE = kernels.ID_STRIDE
+
+
+#: Every field's value in an empty row (inactive padding, counters reset).
+_DEFAULTS = (
+    ("s", _PARK), ("v", 0.0), ("a", 0.0), ("y", road.LANE_WIDTH), ("vy", 0.0),
+    ("active", False), ("ramp", False), ("kind", KIND_MV), ("number", 0), ("merged", True),
+    ("merge_step", -1), ("forced_stop", False), ("exited", False), ("crashed", False),
+    ("leader", -1), ("follower", -1), ("ramp_leader", -1), ("ramp_follower", -1),
+    ("step_count", 0), ("conv_length", road.CONV_LENGTH), ("exit_s", np.inf),
+    ("wait_at_end", False), ("collided", False), ("merge_failed", False),
+)
 
 
 @dataclass
 class World:
     """Batched world state. Shapes: ``(B, N)`` per vehicle, ``(B,)`` per sub-environment.
 
-    ``s`` (m), ``v`` (m/s), ``a`` (m/s^2, the acceleration applied in the last step), ``y`` (m),
-    ``vy`` (m/s), ``active`` (bool), ``step_count`` (steps taken), ``conv_length`` (m),
-    ``merged``/``collided``/``merge_failed`` (bool, sticky), ``merge_step`` (step index at which
-    the AV merged, -1 if not), ``crashed`` ``(B, N)`` (the vehicle was part of a collision).
-    ``leader``/``follower`` hold, for every vehicle in the main lane,
-    the index of the vehicle directly ahead/behind in the main lane (-1 if none); they are
-    refreshed by :meth:`refresh_neighbours` after every reset and step.
+    Per vehicle: ``s`` (m), ``v`` (m/s), ``a`` (m/s^2, the acceleration applied in the last
+    step), ``y`` (m), ``vy`` (m/s), ``active``, ``ramp`` (a ramp vehicle), ``kind``
+    (:data:`KIND_MV`, :data:`KIND_AV`, :data:`KIND_HV`), ``number`` (its agent number within its
+    kind: ``av_2`` has 2), ``merged`` (in the main lane; main-road vehicles always),
+    ``merge_step`` (step index at which a ramp vehicle merged, -1 if not), ``forced_stop``
+    (stopped by the end of the convergence area, sticky), ``exited`` (left at the exit),
+    ``crashed`` (part of a collision), ``leader``/``follower`` (main lane) and
+    ``ramp_leader``/``ramp_follower`` (ramp lane): the index of the vehicle directly
+    ahead/behind in the same lane, -1 if none, refreshed after every reset and step.
+    Per row: ``step_count`` (steps taken), ``conv_length`` (m), ``exit_s`` (m, ``inf``: no exit),
+    ``wait_at_end``, ``collided`` and ``merge_failed`` (sticky).
     """
 
     s: np.ndarray
@@ -50,15 +85,24 @@ class World:
     y: np.ndarray
     vy: np.ndarray
     active: np.ndarray
-    step_count: np.ndarray
-    conv_length: np.ndarray
+    ramp: np.ndarray
+    kind: np.ndarray
+    number: np.ndarray
     merged: np.ndarray
-    collided: np.ndarray
-    merge_failed: np.ndarray
     merge_step: np.ndarray
+    forced_stop: np.ndarray
+    exited: np.ndarray
+    crashed: np.ndarray
     leader: np.ndarray
     follower: np.ndarray
-    crashed: np.ndarray
+    ramp_leader: np.ndarray
+    ramp_follower: np.ndarray
+    step_count: np.ndarray
+    conv_length: np.ndarray
+    exit_s: np.ndarray
+    wait_at_end: np.ndarray
+    collided: np.ndarray
+    merge_failed: np.ndarray
 
     @property
     def batch_size(self) -> int:
@@ -66,62 +110,79 @@ class World:
 
     @property
     def n_slots(self) -> int:
-        """Array width N = 1 + the largest number of MVs."""
+        """Array width N (vehicle slots per row)."""
         return self.s.shape[1]
 
     @classmethod
     def empty(cls, batch_size: int, n_slots: int) -> World:
         B, N = batch_size, n_slots
-        w = cls(
-            s=np.full((B, N), _PARK), v=np.zeros((B, N)), a=np.zeros((B, N)),
-            y=np.zeros(B), vy=np.zeros(B), active=np.zeros((B, N), dtype=bool),
+        per = lambda value, dtype=np.float64: np.full((B, N), value, dtype=dtype)  # noqa: E731
+        return cls(
+            s=per(_PARK), v=per(0.0), a=per(0.0), y=per(road.LANE_WIDTH), vy=per(0.0),
+            active=per(False, bool), ramp=per(False, bool), kind=per(KIND_MV, np.int64),
+            number=per(0, np.int64), merged=per(True, bool), merge_step=per(-1, np.int64),
+            forced_stop=per(False, bool), exited=per(False, bool), crashed=per(False, bool),
+            leader=per(-1, np.int64), follower=per(-1, np.int64),
+            ramp_leader=per(-1, np.int64), ramp_follower=per(-1, np.int64),
             step_count=np.zeros(B, dtype=np.int64), conv_length=np.full(B, road.CONV_LENGTH),
-            merged=np.zeros(B, dtype=bool), collided=np.zeros(B, dtype=bool),
-            merge_failed=np.zeros(B, dtype=bool), merge_step=np.full(B, -1, dtype=np.int64),
-            leader=np.full((B, N), -1, dtype=np.int64),
-            follower=np.full((B, N), -1, dtype=np.int64),
-            crashed=np.zeros((B, N), dtype=bool),
+            exit_s=np.full(B, np.inf), wait_at_end=np.zeros(B, dtype=bool),
+            collided=np.zeros(B, dtype=bool), merge_failed=np.zeros(B, dtype=bool),
         )
-        return w
 
     @classmethod
     def from_instances(cls, instances: Sequence[ScenarioInstance],
                        n_slots: int | None = None) -> World:
         """A world whose row ``b`` starts in ``instances[b]``."""
-        width = n_slots or 1 + max(inst.n_mv for inst in instances)
+        width = n_slots or max(inst.n_av + inst.n_mv for inst in instances)
         w = cls.empty(len(instances), width)
         for b, inst in enumerate(instances):
             w.load(b, inst)
         w.refresh_neighbours()
         return w
 
+    def clear_row(self, b: int) -> None:
+        """Empty row ``b`` (every slot inactive padding, counters reset)."""
+        for name, value in _DEFAULTS:
+            getattr(self, name)[b] = value
+
+    def place(self, b: int, i: int, s: float, v: float, kind: int, number: int) -> None:
+        """Put a vehicle of ``kind`` (agent number ``number``) into slot ``i`` of row ``b`` at
+        ``s`` (m) with speed ``v`` (m/s): a ramp vehicle (AV, human ramp driver) on the ramp lane
+        (``y = 0``, not merged), a main-road vehicle in the main lane (call
+        :meth:`refresh_neighbours` afterwards)."""
+        ramp = kind != KIND_MV
+        self.s[b, i], self.v[b, i], self.a[b, i] = s, v, 0.0
+        self.y[b, i] = 0.0 if ramp else road.LANE_WIDTH
+        self.vy[b, i] = 0.0
+        self.active[b, i], self.ramp[b, i], self.merged[b, i] = True, ramp, not ramp
+        self.kind[b, i], self.number[b, i] = kind, number
+        self.merge_step[b, i] = -1
+        self.forced_stop[b, i] = self.exited[b, i] = self.crashed[b, i] = False
+
     def load(self, b: int, inst: ScenarioInstance) -> None:
-        """Reset row ``b`` to ``inst`` (call :meth:`refresh_neighbours` afterwards)."""
-        n = 1 + inst.n_mv
+        """Reset row ``b`` to ``inst`` (call :meth:`refresh_neighbours` afterwards): its AVs in
+        slots ``0..n_av - 1``, its MVs after them."""
+        k, n = inst.n_av, inst.n_av + inst.n_mv
         if n > self.n_slots:
-            raise ValueError(f"scenario has {inst.n_mv} MVs but the world holds "
-                             f"{self.n_slots - 1}")
-        self.s[b] = _PARK
-        self.v[b] = 0.0
-        self.a[b] = 0.0
-        self.active[b] = False
+            raise ValueError(f"scenario has {inst.n_av} AVs and {inst.n_mv} MVs but the world "
+                             f"holds {self.n_slots} vehicles")
+        self.clear_row(b)
         self.s[b, :n] = inst.s
         self.v[b, :n] = inst.v
         self.active[b, :n] = True
-        self.y[b] = 0.0
-        self.vy[b] = 0.0
-        self.step_count[b] = 0
+        self.ramp[b, :k] = True
+        self.merged[b, :k] = False
+        self.y[b, :k] = 0.0
+        self.kind[b, :k] = KIND_AV
+        self.number[b, :k] = np.arange(k)
+        self.number[b, k:n] = np.arange(n - k)
         self.conv_length[b] = inst.conv_length
-        self.merged[b] = False
-        self.collided[b] = False
-        self.merge_failed[b] = False
-        self.merge_step[b] = -1
-        self.crashed[b] = False
 
     # ------------------------------------------------------------------ queries
     def refresh_neighbours(self) -> None:
-        """Recompute ``leader``/``follower`` (main-lane order by ``s``, ties by index)."""
-        kernels.neighbours(self.s, self.active, self.merged, self.leader, self.follower)
+        """Recompute both lanes' orders (by ``s``, ties by slot index)."""
+        kernels.neighbours(self.s, self.active, self.ramp, self.merged, self.leader,
+                           self.follower, self.ramp_leader, self.ramp_follower)
 
     def done(self) -> np.ndarray:
         """``(B,)`` bool: the episode terminated (collision or merge failure)."""
@@ -132,16 +193,24 @@ class World:
         """Advance every row by one step ``TS``, updating the arrays in place.
 
         ``accel`` ``(B, N)`` longitudinal accelerations (m/s^2; entries for inactive slots are
-        ignored), ``lateral_speed`` ``(B,)`` the AV's lateral speed (m/s). Values are clipped to
-        the physical bounds here; callers that must report clipping do so before calling.
+        ignored), ``lateral_speed`` ``(B, N)`` lateral speeds (m/s; read for ramp vehicles only)
+        or ``(B,)``, the lateral speed of slot 0 (the Table II AV). Values are clipped to the
+        physical bounds here; callers that must report clipping do so before calling.
         The loops are compiled (:mod:`merge_marl.sim.kernels`).
         """
         accel = np.ascontiguousarray(accel, dtype=np.float64)
-        lateral_speed = np.ascontiguousarray(lateral_speed, dtype=np.float64)
-        if accel.shape != self.s.shape or lateral_speed.shape != self.y.shape:
+        lateral_speed = np.asarray(lateral_speed, dtype=np.float64)
+        if lateral_speed.shape == self.s.shape[:1]:
+            lateral = np.zeros(self.s.shape)
+            lateral[:, 0] = lateral_speed
+            lateral_speed = lateral
+        if accel.shape != self.s.shape or lateral_speed.shape != self.s.shape:
             raise ValueError(f"accel must have shape {self.s.shape} and lateral_speed "
-                             f"{self.y.shape}, got {accel.shape} and {lateral_speed.shape}")
-        kernels.step(self.s, self.v, self.a, self.y, self.vy, self.active, self.step_count,
-                      self.conv_length, self.merged, self.collided, self.merge_failed,
-                      self.merge_step, self.leader, self.follower, self.crashed, accel,
-                      lateral_speed)
+                             f"{self.s.shape} or {self.s.shape[:1]}, got {accel.shape} and "
+                             f"{lateral_speed.shape}")
+        kernels.step(self.s, self.v, self.a, self.y, self.vy, self.active, self.ramp,
+                     self.merged, self.merge_step, self.forced_stop, self.exited, self.crashed,
+                     self.leader, self.follower, self.ramp_leader, self.ramp_follower,
+                     self.step_count, self.conv_length, self.exit_s, self.wait_at_end,
+                     self.collided, self.merge_failed, accel,
+                     np.ascontiguousarray(lateral_speed))
