@@ -2,7 +2,7 @@
 
 The public names below are imported lazily (PEP 562) so ``import merge_marl`` stays light: the
 env pulls in PettingZoo and Numba, the runner pandas, the planners CVXPY, only when used.
-Importing the package registers the Gymnasium id ``merge_marl/MergeAV-v1`` (that imports
+Importing the package registers the Gymnasium id ``merge_marl/MergeAV-v2`` (that imports
 Gymnasium itself, about 0.05 s after NumPy, not the env classes).
 """
 
@@ -20,9 +20,9 @@ def _register_gymnasium() -> None:
 
 
 _LAZY = {
-    "parallel_env": "merge_marl.merge_v1",  # always the newest versioned env
-    "env": "merge_marl.merge_v1",
-    "raw_env": "merge_marl.merge_v1",
+    "parallel_env": "merge_marl.merge_v2",  # always the newest versioned env
+    "env": "merge_marl.merge_v2",
+    "raw_env": "merge_marl.merge_v2",
     "MergeParallelEnv": "merge_marl.envs.parallel",
     "Policy": "merge_marl.registry",
     "make_policy": "merge_marl.registry",
@@ -43,14 +43,14 @@ _LAZY = {
     "vector_env": "merge_marl.envs.gym_env",
 }
 
-__all__ = [*sorted(_LAZY), "__version__", "merge_v1"]
+__all__ = [*sorted(_LAZY), "__version__", "merge_v1", "merge_v2"]
 
 _register_gymnasium()
 
 
 def __getattr__(name: str) -> Any:
-    if name == "merge_v1":
-        return importlib.import_module("merge_marl.merge_v1")
+    if name in ("merge_v1", "merge_v2"):
+        return importlib.import_module(f"merge_marl.{name}")
     if name in _LAZY:
         value = getattr(importlib.import_module(_LAZY[name]), name)
         globals()[name] = value

@@ -17,6 +17,7 @@ from merge_marl.baselines.pgame import (
     self_cost,
 )
 from merge_marl.registry import make_policy, policy_info
+from merge_marl.sim.observation import av_observation
 
 NAMES = ("ne-mpc", "se-mpc", "pgame")
 
@@ -214,11 +215,7 @@ def test_baselines_queue_puts_a_stopped_av_ahead_of_a_far_mv():
 
 def _av_obs(s, v, mvs, conv=100.0):
     """An AV observation: ego ``s, v``; ``mvs`` = [(id, s, v), ...] in the first slots."""
-    obs = np.zeros(56, dtype=np.float32)
-    obs[:6] = [s, v, 0.0, 0.0, conv, 0.0]
-    for k, (i, ms, mv) in enumerate(mvs):
-        obs[6 + 5 * k: 11 + 5 * k] = [1.0, i, ms, mv, 0.0]
-    return obs
+    return av_observation(s, v, conv_remaining=conv, mvs=mvs)
 
 
 def test_se_mpc_ties_go_to_merge_and_keep_the_queue_slot():

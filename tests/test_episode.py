@@ -56,8 +56,8 @@ def test_rows_match_the_env_step_by_step():
         np.testing.assert_array_equal(tr.s[k], env.world.s[0])
         np.testing.assert_array_equal(tr.v[k], env.world.v[0])
         np.testing.assert_array_equal(tr.a[k], env.world.a[0])
-        assert tr.y[k] == env.world.y[0]
-        assert tr.in_main[k, 0] == env.world.merged[0]
+        assert tr.y[k] == env.world.y[0, 0]
+        assert tr.in_main[k, 0] == env.world.merged[0, 0]
     assert k == tr.n_steps == 50
 
 
@@ -89,7 +89,7 @@ class RecordingAV:
         self.n = 0
 
     def act(self, obs):
-        assert obs.shape == (56,)
+        assert obs.shape == (merge_marl.sim.observation.AV_OBS_DIM,)
         self.n += 1
         self.last_decision = {"opponent": "mv_2", "p": np.float64(0.0), "q": 1,
                               "ess": "(0, 1)", "decision": "merge", "step": self.n,

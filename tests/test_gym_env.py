@@ -63,7 +63,7 @@ def _run_both(scenario: str, n: int, seed: int, steps: int, until_first_end: boo
             pz = e.parallel_env.world
             np.testing.assert_array_equal(venv.world.s[i], pz.s[0], err_msg=ctx)
             np.testing.assert_array_equal(venv.world.v[i], pz.v[0], err_msg=ctx)
-            assert venv.world.y[i] == pz.y[0], ctx
+            assert venv.world.y[i, 0] == pz.y[0, 0], ctx
             if term or trunc:
                 ended[i] = True
                 counts["ends"] += 1
@@ -104,7 +104,7 @@ def test_perceive_matches_mv_observations_and_covers_what_idm_reads():
     collected = []
     for _ in range(120):
         env.step(_actions(rng, 16))
-        full = mv_observations(env.world).astype(np.float32)
+        full = mv_observations(env.world)[:, 1:].astype(np.float32)
         per_mv, per_av = perceive(env.world)
         np.testing.assert_array_equal(per_mv, np.moveaxis(full[..., rows_mv], -1, 0))
         np.testing.assert_array_equal(per_av, full[:, 0, rows_av].T)
@@ -282,14 +282,14 @@ def test_av_env_reproduces_run_episode(scenario, seed):
     av.reset("av_0", seed)
     world = env.parallel_env.world
     n = len(ep.trajectory.agents)
-    s, v, y = [world.s[0, :n].copy()], [world.v[0, :n].copy()], [world.y[0]]
+    s, v, y = [world.s[0, :n].copy()], [world.v[0, :n].copy()], [world.y[0, 0]]
     done = False
     while not done:
         obs, _, term, trunc, _ = env.step(av.act(obs))
         done = term or trunc
         s.append(world.s[0, :n].copy())
         v.append(world.v[0, :n].copy())
-        y.append(world.y[0])
+        y.append(world.y[0, 0])
     np.testing.assert_array_equal(np.array(s), ep.trajectory.s)
     np.testing.assert_array_equal(np.array(v), ep.trajectory.v)
     np.testing.assert_array_equal(np.array(y), ep.trajectory.y)

@@ -21,11 +21,13 @@ from merge_marl.sim.inflow import (
     MAIN_FLOW,
     RAMP_FLOW,
     InflowDemand,
+    arrival_count,
     av_count,
     demand_fraction,
     desired_gap,
     entry_is_clear,
     equilibrium_speed,
+    initial_count,
     mean_headway,
     mix_capacity,
     pool_size,
@@ -97,7 +99,9 @@ def test_main_flow_at_capacity_has_no_steady_state():
 def test_presets_and_their_demand_fraction():
     assert {k: v.av_share for k, v in INFLOW_PRESETS.items()} == {
         "inflow-10": 0.10, "inflow-25": 0.25, "inflow-33": 1.0 / 3.0, "inflow-100": 1.0}
-    assert (MAIN_FLOW, RAMP_FLOW) == (800.0, 200.0) and MAIN_FLOW == 4 * RAMP_FLOW
+    assert (MAIN_FLOW, RAMP_FLOW) == (760.0, 240.0)
+    # 120 s: 25.33 -> 25 main-road and 8 ramp arrivals; AVs 0.8 -> 1, 2, 2.67 -> 3, 8
+    assert [av_count(d.av_share, 8) for d in INFLOW_PRESETS.values()] == [1, 2, 3, 8]
     for d in INFLOW_PRESETS.values():
         assert (d.main_flow, d.ramp_flow, d.duration_s) == (MAIN_FLOW, RAMP_FLOW, 120.0)
         assert demand_fraction(d) <= 0.75
@@ -124,18 +128,25 @@ def test_mix_capacity_is_the_capacity_of_a_lane_of_mixed_drivers():
 
 # --------------------------------------------------------------------------- arrivals
 def test_realised_flows_match_the_demand_over_seeds():
+    """Exact counts: round(flow * duration / 3600) arrivals per entry in every episode (25 and
+    8), so the realised flows match the demand to the rounding (|25 - 25.33| / 120 s = 10
+    veh/h main, 0 ramp), and the times are uniform over the episode: their mean is within 4
+    standard errors of duration / 2 (U(0, 120): sd 34.6 s)."""
     runs = [sample_arrivals(PRESET, np.random.default_rng(k)) for k in SEEDS]
-    for counts, flow in (([a.n_main for a in runs], MAIN_FLOW), ([a.n_ramp for a in runs],
-                                                                 RAMP_FLOW)):
-        expected = flow * PRESET.duration_s / 3600.0
-        se = math.sqrt(expected / len(runs))  # Poisson: variance = mean
-        assert abs(np.mean(counts) - expected) < 4.0 * se
-        assert np.var(counts) == pytest.approx(expected, rel=0.25)  # Poisson, not regular
+    assert {a.n_main for a in runs} == {arrival_count(MAIN_FLOW, 120.0)} == {25}
+    assert {a.n_ramp for a in runs} == {arrival_count(RAMP_FLOW, 120.0)} == {8}
+    for n, flow in ((25, MAIN_FLOW), (8, RAMP_FLOW)):
+        assert abs(3600.0 * n / 120.0 - flow) <= 3600.0 * 0.5 / 120.0  # within rounding
+    for times in ([a.main_times for a in runs], [a.ramp_times for a in runs]):
+        flat = np.concatenate(times)
+        se = 120.0 / math.sqrt(12.0) / math.sqrt(len(flat))
+        assert abs(flat.mean() - 60.0) < 4.0 * se
     for a in runs:
         for t in (a.main_times, a.ramp_times):
             assert np.all(np.diff(t) >= 0) and np.all((t >= 0) & (t < PRESET.duration_s))
         assert len(a.main_headway) == a.n_main and len(a.ramp_headway) == a.n_ramp
         assert a.ramp_is_av.dtype == bool and len(a.ramp_is_av) == a.n_ramp
+    assert arrival_count(760.0, 30.0) == 6 and arrival_count(240.0, 0.4) == 0
 
 
 def test_av_count_by_hand():
@@ -153,7 +164,7 @@ def test_av_count_by_hand():
 
 @pytest.mark.parametrize("share", [0.0, 0.1, 0.25, 1.0 / 3.0, 1.0])
 def test_sampled_av_count_is_exact_and_positions_random(share):
-    small = InflowDemand(800.0, 120.0, share, duration_s=30.0)  # 1 ramp arrival on average
+    small = InflowDemand(800.0, 480.0, share, duration_s=30.0)  # 4 ramp arrivals
     first_av = set()
     for k in SEEDS:
         a = sample_arrivals(small, np.random.default_rng(k))
@@ -218,17 +229,20 @@ def test_equilibrium_speed_by_a_dense_grid():
     flow = 3600.0 * v / (_gap_by_hand(v, t_mean) + L)
     k = int(np.argmax(flow < MAIN_FLOW))  # first grid speed past the root
     root = v[k - 1] + (v[k] - v[k - 1]) * (flow[k - 1] - MAIN_FLOW) / (flow[k - 1] - flow[k])
-    assert v_e == pytest.approx(root, abs=1e-7) and v_e == pytest.approx(11.4408, abs=1e-4)
+    assert v_e == pytest.approx(root, abs=1e-7) and v_e == pytest.approx(11.5060, abs=1e-4)
     assert equilibrium_speed(dataclasses.replace(PRESET, main_flow=0.0)) == V0
 
 
 def test_steady_state_is_a_fixed_point_at_the_demand():
     v_e = equilibrium_speed(PRESET)
+    # 760 / (3600 * 11.506) = 0.01835 veh/m over 550 m: 10.09 -> 10 vehicles
+    assert initial_count(PRESET) == 10
     pitches = []
     for k in SEEDS:
         s, v, T = steady_state(PRESET, np.random.default_rng(k))
-        assert len(s) >= 2 and np.all(v == v_e) and T.min() >= 0.5 and T.max() <= 3.0
-        assert s.min() >= -PRESET.entry_length and s.max() < PRESET.exit_length
+        assert len(s) == 10 and np.all(v == v_e) and T.min() >= 0.5 and T.max() <= 3.0
+        spacing = 3600.0 * v_e / MAIN_FLOW
+        assert -PRESET.entry_length < s[0] <= -PRESET.entry_length + spacing  # rear phase
         gap = np.diff(s) - L  # follower i (rear first) to its leader i + 1
         assert np.all(gap > 0)  # no overlap
         assert np.all(gap >= _gap_by_hand(v_e, T[:-1]) * (1 - 1e-12))  # own equilibrium gap
@@ -237,26 +251,22 @@ def test_steady_state_is_a_fixed_point_at_the_demand():
         pitches.append(np.diff(s))
     pitch = np.concatenate(pitches)
     se = pitch.std() / math.sqrt(len(pitch))
-    assert abs(pitch.mean() - 3600.0 * v_e / MAIN_FLOW) < 4 * se  # 51.5 m between fronts
+    assert abs(pitch.mean() - 3600.0 * v_e / MAIN_FLOW) < 4 * se  # 54.5 m between fronts
     empty = steady_state(dataclasses.replace(PRESET, main_flow=0.0), np.random.default_rng(0))
     assert all(len(x) == 0 for x in empty)
 
 
 # --------------------------------------------------------------------------- sizes
-def test_pool_covers_every_seed_and_the_road_capacity():
-    main_pool, ramp_pool = pool_size(PRESET)
-    assert (main_pool, ramp_pool) == (79, 22)
+def test_pool_is_exactly_every_episodes_vehicles():
+    assert pool_size(PRESET) == (10 + 25, 8) and road_capacity(PRESET) == 43
     for k in SEEDS:
         rng = np.random.default_rng(k)
         n_initial = len(steady_state(PRESET, rng)[0])
         a = sample_arrivals(PRESET, rng)
-        assert n_initial + a.n_main <= main_pool and a.n_ramp <= ramp_pool
-    # jam spacing 7 m: floor(550 / 7) + 1 = 79 on the main road, floor(250 / 7) + 1 = 36 on
-    # the ramp and its acceleration lane; the pool (101) binds for the presets
-    assert road_capacity(PRESET) == min(79 + 36, main_pool + ramp_pool) == 101
-    long = dataclasses.replace(PRESET, duration_s=600.0)
-    assert road_capacity(long) == 115 < sum(pool_size(long))
+        assert (n_initial + a.n_main, a.n_ramp) == pool_size(PRESET)
     assert pool_size(InflowDemand(0.0, 0.0, 0.5)) == (0, 0)
+    long = dataclasses.replace(PRESET, duration_s=600.0)
+    assert pool_size(long) == (10 + 127, 40)
 
 
 # --------------------------------------------------------------------------- entry

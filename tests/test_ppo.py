@@ -14,6 +14,7 @@ from merge_marl.envs.actions import AV_ACTION_HIGH, AV_ACTION_LOW
 from merge_marl.envs.gym_env import MergeVectorEnv
 from merge_marl.policies.ppo import PPOPolicy, training_facts, unit_actions
 from merge_marl.registry import make_policy, policy_info
+from merge_marl.sim.observation import AV_OBS_DIM
 from merge_marl.sim.road import scale_action
 
 GOLDEN = Path(__file__).parent / "data" / "ppo_golden.npz"
@@ -36,9 +37,10 @@ def test_registered_and_documented():
     assert facts["env_steps"] > 0 and facts["scenarios"] == ["S1", "S2", "S3", "random"]
     p = make_policy("ppo")
     p.reset("av_0", 0)
+    p.reset("av_3", 0)  # any AV of a multi-AV inflow
     with pytest.raises(ValueError, match="non-finite"):
-        p.act(np.full(56, np.nan, dtype=np.float32))
-    with pytest.raises(ValueError, match="av_0"):
+        p.act(np.full(AV_OBS_DIM, np.nan, dtype=np.float32))
+    with pytest.raises(ValueError, match="av_k"):
         p.reset("mv_0")
     with pytest.raises(ValueError, match="not found"):
         PPOPolicy("/no/such/weights.npz")

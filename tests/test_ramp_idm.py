@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
 
 import merge_marl
 from merge_marl.policies.ramp_idm import LATERAL_SPEED, RampIDMPolicy, neighbours
 from merge_marl.sim.gap_acceptance import CriticalGap
-from merge_marl.sim.observation import AV_OBS_DIM
+from merge_marl.sim.observation import av_observation
 from merge_marl.sim.road import LANE_WIDTH
 
 #: Fresh seeds for the driving test: ramp-idm was written against seeds 0-19 of each scenario.
@@ -19,11 +18,7 @@ FRESH = range(8000, 8030)
 
 def _obs(s, v, mvs, conv_remaining):
     """An AV observation: ego ``s, v``; ``mvs`` = [(id, s, v), ...] in the first slots."""
-    obs = np.zeros(AV_OBS_DIM, dtype=np.float32)
-    obs[:6] = [s, v, 0.0, 0.0, conv_remaining, 0.0]
-    for k, (i, ms, mv) in enumerate(mvs):
-        obs[6 + 5 * k: 11 + 5 * k] = [1.0, i, ms, mv, 0.0]
-    return obs
+    return av_observation(s, v, conv_remaining=conv_remaining, mvs=mvs)
 
 
 def test_registered_and_validated():

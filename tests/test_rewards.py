@@ -30,4 +30,4 @@ def test_env_pays_the_av_its_merge_bonus_once():
         _, rew, *_ = env.step({"av_0": np.array([0.0, 1.5], np.float32),
                                "mv_0": np.zeros(1, np.float32)})
         bonus_steps += rew["av_0"] > 4.0
-    assert bonus_steps == 1 and env.world.merged[0]
+    assert bonus_steps == 1 and env.world.merged[0, 0]

@@ -6,19 +6,19 @@ import subprocess
 import sys
 
 import merge_marl
-from merge_marl import merge_v1
+from merge_marl import merge_v2
 
 
-def test_merge_v1_is_the_newest_and_documents_arguments_and_history():
-    env = merge_v1.parallel_env("S2", max_cycles=10)
-    assert env.metadata["name"] == "merge_v1"
-    assert merge_marl.parallel_env is merge_v1.parallel_env
-    assert merge_marl.env is merge_v1.env and merge_marl.raw_env is merge_v1.raw_env
+def test_merge_v2_is_the_newest_and_documents_arguments_and_history():
+    env = merge_v2.parallel_env("S2", max_cycles=10)
+    assert env.metadata["name"] == "merge_v2"
+    assert merge_marl.parallel_env is merge_v2.parallel_env
+    assert merge_marl.env is merge_v2.env and merge_marl.raw_env is merge_v2.raw_env
     for section in ("## Arguments", "## Version History", "reaction_delay", "max_cycles"):
-        assert section in merge_v1.__doc__
+        assert section in merge_v2.__doc__
     obs, _ = env.reset(seed=0)
     assert set(obs) == set(env.possible_agents)
-    aec = merge_v1.env("S1")
+    aec = merge_v2.env("S1")
     aec.reset(seed=0)
     assert aec.agent_selection == "av_0"
 
@@ -32,18 +32,18 @@ def _run(code: str) -> str:
 
 def test_gymnasium_make_after_a_plain_import():
     out = _run("import merge_marl, gymnasium\n"
-               "e = gymnasium.make('merge_marl/MergeAV-v1', scenario='S3')\n"
-               "v = gymnasium.make_vec('merge_marl/MergeAV-v1', num_envs=3, scenario='S3')\n"
+               "e = gymnasium.make('merge_marl/MergeAV-v2', scenario='S3')\n"
+               "v = gymnasium.make_vec('merge_marl/MergeAV-v2', num_envs=3, scenario='S3')\n"
                "o, _ = e.reset(seed=1); ov, _ = v.reset(seed=1)\n"
                "print(type(e.unwrapped).__name__, type(v).__name__, o.shape, ov.shape,"
                " bool((ov[0] == o).all()))")
-    assert out == "MergeAVEnv MergeVectorEnv (56,) (3, 56) True"
+    assert out == "MergeAVEnv MergeVectorEnv (60,) (3, 60) True"
 
 
 def test_gymnasium_make_without_importing_merge_marl():
     """Gymnasium 1.x has no plugin entry points; its ``module:id`` form imports the package."""
     out = _run("import sys, gymnasium\n"
-               "e = gymnasium.make('merge_marl:merge_marl/MergeAV-v1')\n"
+               "e = gymnasium.make('merge_marl:merge_marl/MergeAV-v2')\n"
                "print(type(e.unwrapped).__name__)")
     assert out == "MergeAVEnv"
 

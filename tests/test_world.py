@@ -42,23 +42,23 @@ def test_accelerations_are_clipped_and_speed_never_negative():
 def test_lateral_motion_only_in_convergence_area_and_merge_event():
     w = World.from_instances([_instance([-0.5, -300.0], [10.0, 10.0])])
     _step(w, [0.0, 0.0], lateral=1.5)  # s was -0.5 -> now 0.5; moves only when s >= 0 after
-    y_after_first = w.y[0]
+    y_after_first = w.y[0, 0]
     assert y_after_first == pytest.approx(0.15)
     steps = 1
-    while not w.merged[0]:
+    while not w.merged[0, 0]:
         _step(w, [0.0, 0.0], lateral=1.5)
         steps += 1
     # 1.75 m at 0.15 m per step -> 12 steps
-    assert steps == 12 and w.merge_step[0] == 12
+    assert steps == 12 and w.merge_step[0, 0] == 12
     _step(w, [0.0, 0.0], lateral=-1.5)  # no way back to the ramp once merged
-    assert w.y[0] >= road.MAIN_LANE_Y
+    assert w.y[0, 0] >= road.MAIN_LANE_Y
 
 
 def test_upstream_lateral_speed_has_no_effect():
     w = World.from_instances([_instance([-50.0, -300.0], [10.0, 10.0])])
     for _ in range(5):
         _step(w, [0.0, 0.0], lateral=1.5)
-    assert w.y[0] == 0.0
+    assert w.y[0, 0] == 0.0
 
 
 def test_collision_in_main_lane_only():
@@ -77,9 +77,9 @@ def test_merged_av_collides_with_mv():
     w = World.from_instances([_instance([2.0, 6.0], [10.0, 10.0])])
     for _ in range(11):
         _step(w, [0.0, 0.0], lateral=1.5)
-    assert not w.merged[0]
+    assert not w.merged[0, 0]
     _step(w, [0.0, 0.0], lateral=1.5)  # y = 1.8 -> in the main lane, 4 m behind the MV
-    assert w.merged[0] and w.collided[0]
+    assert w.merged[0, 0] and w.collided[0]
 
 
 def test_merge_failure_at_end_of_convergence_area():

@@ -72,10 +72,8 @@ def hv_factory(hv_policy: str | Callable[..., Policy]) -> Callable[..., Policy]:
 def av_factory(av_policy: str | type | Policy, n_av: int) -> Callable[[], Policy]:
     """``new()``: one AV driver per call. A registered name or a class gives a new instance
     each call; an instance can drive one AV only (``ValueError`` when ``n_av > 1``)."""
-    if isinstance(av_policy, str):
-        return lambda: make_policy(av_policy)
-    if isinstance(av_policy, type):
-        return av_policy
+    if isinstance(av_policy, str | type):
+        return _factory(av_policy, "av_policy")  # an unknown name fails here, not at entry
     if n_av > 1:
         raise ValueError(f"av_policy is an instance, but the scenario has {n_av} AVs and each "
                          "needs its own: give a registered name or a class")

@@ -31,6 +31,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+
 from merge_marl.sim import road
 
 #: Default reaction delay (s) of a human driver.
@@ -90,3 +92,12 @@ def driver_kwargs(factory: Any, instance: Any, mv_kwargs: dict[str, Any]) -> dic
     (the built-in ``idm`` policy declares :data:`SCENARIO_KWARGS`), then ``mv_kwargs`` on top."""
     mapping = getattr(factory, "scenario_kwargs", None) or {}
     return {**scenario_kwargs(instance, mapping), **mv_kwargs}
+
+
+def omega_from_headway(T: np.ndarray | float) -> np.ndarray | float:
+    """Driving style ``omega(T) = clip((2.5 - T) / 2, 0.05, 0.95)`` (weight on efficiency).
+
+    ``T`` is the IDM time headway (s). T = 1 gives 0.75 (aggressive), T = 2 gives 0.25
+    (conservative). This is the MV's ground truth for the style estimators.
+    """
+    return np.clip((2.5 - np.asarray(T, dtype=float)) / 2.0, 0.05, 0.95)

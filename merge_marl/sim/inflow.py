@@ -41,7 +41,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from merge_marl.sim import road
-from merge_marl.sim.scenario import ScenarioError
+from merge_marl.sim.errors import ScenarioError
 
 if TYPE_CHECKING:  # idm imports Numba: loaded lazily, inside the functions that need it
     from merge_marl.sim.idm import IDMParams

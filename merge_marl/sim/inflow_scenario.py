@@ -21,8 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from merge_marl.sim import human, inflow, road
+from merge_marl.sim.errors import ScenarioError
 from merge_marl.sim.gap_acceptance import sample_critical_gaps
-from merge_marl.sim.scenario import ScenarioError, omega_from_headway
+from merge_marl.sim.human import omega_from_headway
 
 
 @dataclass(frozen=True)

@@ -153,3 +153,25 @@ def decode(agent: str, obs: np.ndarray) -> dict[str, Any]:
             view[flag] = view[flag] > 0.5
         return view
     raise ValueError(f"unknown agent {agent!r}: expected 'av_<k>', 'hv_<k>' or 'mv_<k>'")
+
+
+def av_observation(s: float, v: float, *, a: float = 0.0, y: float = 0.0,
+                   conv_remaining: float = 100.0, merged: bool = False,
+                   ramp_leader: tuple[float, float, float] | None = None,
+                   mvs: Any = ()) -> np.ndarray:
+    """One AV observation built by hand (float32, the layout above): ego ``s`` (m), ``v``
+    (m/s), ``a`` (m/s^2), ``y`` (m), ``conv_remaining`` (m), ``merged``; ``ramp_leader`` =
+    ``(s, v, a)`` or None; ``mvs`` = ``[(id, s, v), ...]`` or ``[(id, s, v, a), ...]`` in the
+    first slots (at most ``AV_SLOTS``). For tests and for planners' own unit tests."""
+    obs = np.zeros(AV_OBS_DIM, dtype=np.float32)
+    obs[:6] = [s, v, a, y, conv_remaining, 1.0 if merged else 0.0]
+    if ramp_leader is not None:
+        obs[6:10] = [1.0, *ramp_leader]
+    mvs = list(mvs)
+    if len(mvs) > AV_SLOTS:
+        raise ValueError(f"at most {AV_SLOTS} observed vehicles, got {len(mvs)}")
+    base, width = len(AV_EGO_FIELDS), len(AV_SLOT_FIELDS)
+    for k, row in enumerate(mvs):
+        i, ms, mv, *rest = row
+        obs[base + width * k: base + width * (k + 1)] = [1.0, i, ms, mv, rest[0] if rest else 0.0]
+    return obs

@@ -31,19 +31,8 @@ from typing import Any
 import numpy as np
 
 from merge_marl.sim import human, road
-
-
-class ScenarioError(ValueError):
-    """A scenario name, file or field is invalid. The message names the problem."""
-
-
-def omega_from_headway(T: np.ndarray | float) -> np.ndarray | float:
-    """Driving style ``omega(T) = clip((2.5 - T) / 2, 0.05, 0.95)`` (weight on efficiency).
-
-    ``T`` is the IDM time headway (s). T = 1 gives 0.75 (aggressive), T = 2 gives 0.25
-    (conservative). This is the MV's ground truth for the style estimators.
-    """
-    return np.clip((2.5 - np.asarray(T, dtype=float)) / 2.0, 0.05, 0.95)
+from merge_marl.sim.errors import ScenarioError
+from merge_marl.sim.human import omega_from_headway
 
 
 @dataclass(frozen=True)

@@ -36,11 +36,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from merge_marl.sim import kernels, road
-from merge_marl.sim.scenario import ScenarioInstance
+
+#: A :class:`merge_marl.sim.scenario.ScenarioInstance` (not imported: the scenario module
+#: sits above the core, which must not import it).
+ScenarioInstance = Any
 
 #: Position of inactive padding slots: far upstream, never in anyone's neighbourhood.
 _PARK = -1.0e6
