@@ -9,8 +9,9 @@ planner and reads only the AV observation (:mod:`merge_marl.sim.observation`).
   its own time headway) to the nearest vehicle ahead: on the ramp and in the convergence area,
   the end of the convergence area is a stopped virtual leader
   (:func:`merge_marl.sim.gap_acceptance.lane_end_gap`), so a driver that finds no acceptable gap
-  stops short of it and waits; once the lateral move has started, the main-lane vehicle ahead
-  (the nearer of the two binds). After the merge, IDM to the main-lane leader.
+  stops short of it and waits; the ramp vehicle ahead of it in the ramp lane (its ramp leader,
+  several ramp vehicles); once the lateral move has started, the main-lane vehicle ahead (the
+  nearest binds). After the merge, IDM to the main-lane leader.
 * **Lateral**: in the convergence area, the driver starts its lane change when the gap beside
   it passes the critical-gap test on both sides
   (:func:`merge_marl.sim.gap_acceptance.accepts_gap`, its own lead and lag critical time gaps
@@ -106,6 +107,8 @@ class RampIDMPolicy:
             gaps.append((lead_s - s - road.VEHICLE_LENGTH, lead_v))
         if not merged:
             gaps.append((lane_end_gap(s, conv_end), 0.0))
+            if o[6] > 0.5:  # the ramp vehicle ahead of it in the ramp lane
+                gaps.append((float(o[7]) - s - road.VEHICLE_LENGTH, float(o[8])))
         if gaps:
             cmd = min(idm_acceleration(v, g, v - lv, self.headway, self.params)
                       for g, lv in gaps)

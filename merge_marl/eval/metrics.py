@@ -75,14 +75,21 @@ def jerk(traj: Trajectory) -> np.ndarray:
     return np.diff(applied, axis=0) / traj.dt
 
 
+def _mv_jerk(traj: Trajectory) -> np.ndarray:
+    """|jerk| samples (m/s^3) of the MV columns, where defined (a traffic-form trajectory has
+    none outside a vehicle's lifetime, nor over its first step on the road)."""
+    x = np.abs(jerk(traj)[:, traj.mv_columns])
+    return x[np.isfinite(x)]
+
+
 def mean_jerk_mv(traj: Trajectory) -> float:
     """Mean of |jerk| (m/s^3) over every MV and every jerk sample; NaN without samples."""
-    return _mean(np.abs(jerk(traj)[:, 1:]))
+    return _mean(_mv_jerk(traj))
 
 
 def max_jerk_mv(traj: Trajectory) -> float:
     """Max of |jerk| (m/s^3) over every MV and every jerk sample; NaN without samples."""
-    return _max(np.abs(jerk(traj)[:, 1:]))
+    return _max(_mv_jerk(traj))
 
 
 def mean_jerk_av(traj: Trajectory) -> float:
@@ -283,7 +290,7 @@ def ttc_samples(traj: Trajectory) -> np.ndarray:
     v = traj.v.reshape(-1).take(flat).reshape(T, n)
     main = traj.in_main.reshape(-1).take(flat).reshape(T, n)
     closing = v[:, :-1] - v[:, 1:]  # follower minus leader, per consecutive pair
-    ok = main[:, 1:] & main[:, :-1] & (closing > 0.0) & (order[:, :-1] != 0)  # MV followers
+    ok = main[:, 1:] & main[:, :-1] & (closing > 0.0) & traj.mv_columns[order[:, :-1]]
     gap = np.maximum(s[:, 1:] - s[:, :-1] - road.VEHICLE_LENGTH, 0.0)
     return gap[ok] / closing[ok]
 

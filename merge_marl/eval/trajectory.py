@@ -10,7 +10,13 @@ Arrays (``N = len(agents)``, ``av_0`` first, then ``mv_0 .. mv_{n-1}``):
   m/s; ``a`` ``(T, N)`` m/s^2, the acceleration applied in the step that led to row ``k`` (row 0:
   the initial state's, 0 in every scenario); ``y`` ``(T,)`` m, the AV's lateral offset;
   ``in_main`` ``(T, N)`` bool, lane occupancy (the vehicle occupies the main lane: MVs always, the
-  AV from its merge on).
+  AV from its merge on); ``lateral`` ``(T, N)`` m, every vehicle's lateral offset from the
+  ramp-lane centre (ramp vehicles' ``y``; main-road vehicles sit at ``LANE_WIDTH`` = 3.5 m).
+* **Traffic form** (inflow episodes, :func:`merge_marl.eval.traffic_episode.run_traffic_episode`):
+  the columns are the episode's vehicles in slot order (``mv_k``, then ``av_k``, then ``hv_k``),
+  ``s``/``v``/``a``/``lateral`` are NaN outside a vehicle's lifetime (before it enters, after it
+  leaves; :attr:`Trajectory.present`), ``in_main`` False there, and ``y`` is ``av_0``'s
+  lateral offset (NaN without AVs). ``lateral`` and ``in_main`` must then be given.
 * Decisions: the AV policy's ``last_decision`` after it acted on row ``k``'s observation,
   JSON-encoded, stored compactly as ``decision_table`` (the distinct texts, ``""`` first, then in
   order of first appearance) and ``decision_index`` ``(T,)`` int (row ``k``'s entry). ``""``
@@ -57,7 +63,7 @@ from merge_marl.sim import road
 
 FORMAT_VERSION = 1
 EVENT_NAMES = ("collision", "merged", "merge_failed")
-_ARRAYS = ("t", "s", "v", "a", "y", "in_main", "omega_true", "headway")
+_ARRAYS = ("t", "s", "v", "a", "y", "lateral", "in_main", "omega_true", "headway")
 
 
 def _json_default(x: Any) -> Any:
@@ -135,12 +141,18 @@ class Trajectory:
     av_policy: str = ""
     mv_policy: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    lateral: np.ndarray | None = None
     decisions: InitVar[Sequence[str] | None] = None
 
     def __post_init__(self, decisions: Sequence[str] | None) -> None:
         self.agents = [str(a) for a in self.agents]
-        if not self.agents or self.agents[0] != "av_0":
-            raise ValueError(f"agents must start with 'av_0', got {self.agents}")
+        if self.lateral is None and (not self.agents or self.agents[0] != "av_0"):
+            raise ValueError(f"agents must start with 'av_0' (or give every vehicle's lateral "
+                             f"offset, the traffic form), got {self.agents}")
+        if len(set(self.agents)) != len(self.agents) or not all(
+                a.split("_", 1)[0] in ("av", "mv", "hv") for a in self.agents):
+            raise ValueError(f"agents must be distinct ids av_k, mv_k or hv_k, got "
+                             f"{self.agents}")
         n = len(self.agents)
         self.t = np.asarray(self.t, dtype=float)
         T = self.t.shape[0]
@@ -154,6 +166,13 @@ class Trajectory:
         self.y = np.asarray(self.y, dtype=float)
         if self.y.shape != (T,):
             raise ValueError(f"y must have shape (T,) = {(T,)}, got {self.y.shape}")
+        if self.lateral is None:  # the Table II form: the AV's y, the MVs in the main lane
+            self.lateral = np.full((T, n), road.LANE_WIDTH)
+            self.lateral[:, 0] = self.y
+        self.lateral = np.asarray(self.lateral, dtype=float)
+        if self.lateral.shape != (T, n):
+            raise ValueError(f"lateral must have shape (T, N) = {(T, n)}, got "
+                             f"{self.lateral.shape}")
         unknown = sorted(set(self.events) - set(EVENT_NAMES))
         if unknown:
             raise ValueError(f"unknown event(s) {unknown}; valid: {list(EVENT_NAMES)}")
@@ -162,6 +181,8 @@ class Trajectory:
             if not -1 <= k < T:
                 raise ValueError(f"event {e!r} at step {k} is outside the episode (T = {T})")
         if self.in_main is None:
+            if self.agents[0] != "av_0":
+                raise ValueError("in_main is required in the traffic form")
             in_main = np.ones((T, n), dtype=bool)
             m = self.events["merged"]
             in_main[:, 0] = False
@@ -178,7 +199,7 @@ class Trajectory:
         if self.decision_ms.shape != (T,):
             raise ValueError(f"decision_ms must have shape (T,) = {(T,)}, "
                              f"got {self.decision_ms.shape}")
-        n_mv = n - 1
+        n_mv = len(self.mv_agents)
         for name in ("omega_true", "headway"):
             val = getattr(self, name)
             arr = np.full(n_mv, np.nan) if val is None else np.asarray(val, dtype=float)
@@ -235,7 +256,24 @@ class Trajectory:
 
     @property
     def mv_agents(self) -> list[str]:
-        return self.agents[1:]
+        """The main-road vehicles' agent ids, in column order."""
+        return [a for a in self.agents if a.startswith("mv_")]
+
+    @property
+    def mv_columns(self) -> np.ndarray:
+        """``(N,)`` bool: which columns are main-road vehicles (MVs)."""
+        return np.array([a.startswith("mv_") for a in self.agents], dtype=bool)
+
+    @property
+    def ramp_columns(self) -> np.ndarray:
+        """``(N,)`` bool: which columns are ramp vehicles (AVs and human ramp drivers)."""
+        return ~self.mv_columns
+
+    @property
+    def present(self) -> np.ndarray:
+        """``(T, N)`` bool: the vehicle is on the road at row ``k`` (traffic form: its ``s``
+        is NaN before it enters and after it leaves; the Table II form: always)."""
+        return np.isfinite(self.s)
 
     def index(self, agent: str) -> int:
         """Column of ``agent`` in the ``(T, N)`` arrays."""
@@ -358,7 +396,8 @@ class Trajectory:
                 raise ValueError(f"{path}: unsupported trajectory format version "
                                  f"{meta.get('format_version')!r} (expected {FORMAT_VERSION})")
             arrays: dict[str, Any] = {name: data[name]
-                                      for name in (*_ARRAYS, "decision_ms", "decision_index")}
+                                      for name in (*_ARRAYS, "decision_ms", "decision_index")
+                                      if name in data.files}  # lateral: since merge_v2
             arrays["decision_table"] = data["decision_table"].tolist()
         meta.pop("format_version")
         return cls(**meta, **arrays)

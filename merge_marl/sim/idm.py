@@ -69,7 +69,10 @@ class IDMParams:
     ``emergency_decel`` (m/s^2; commanded braking beyond it bypasses the lag) and
     ``decision_hold`` (s; a Yield/Accelerate decision is held at least that long before it may
     change: hysteresis against chatter; None: the reaction time with a lagged response, none
-    with the instant one)."""
+    with the instant one) and ``ease_off_gap`` (m; a lagged yielding MV eases off instead of
+    following the projected ramp vehicle while that bumper gap is below it: 0, the first
+    release's, behind or overlapping only; the inflow family uses the jam distance s0 = 2 m, for
+    ramp vehicles that enter level with an MV)."""
 
     v0: float = 12.0
     a_max: float = 1.5
@@ -81,12 +84,17 @@ class IDMParams:
     response_lag: float = RESPONSE_LAG
     emergency_decel: float = EMERGENCY_DECEL
     decision_hold: float | None = None
+    ease_off_gap: float = 0.0
 
     def __post_init__(self) -> None:
         check_reaction_delay(self.reaction_delay)
         check_response_lag(self.response_lag)
         if self.decision_hold is not None:
             check_reaction_delay(self.decision_hold, "decision_hold")
+        if not (isinstance(self.ease_off_gap, int | float) and math.isfinite(self.ease_off_gap)
+                and 0.0 <= self.ease_off_gap <= 10.0):
+            raise ValueError(f"ease_off_gap must be a gap in [0, 10] m, got "
+                             f"{self.ease_off_gap!r}")
         if not (math.isfinite(self.emergency_decel) and self.emergency_decel > 0):
             raise ValueError(f"emergency_decel must be a positive deceleration (m/s^2), got "
                              f"{self.emergency_decel!r}")
@@ -151,14 +159,15 @@ assert [MV_INDEX[f] for f in ("s", "v", "leader_present", "leader_s", "leader_v"
 
 # The parameter vector handed to the compiled kernels (constants travel as arguments: Numba's
 # disk cache would not notice a changed constant imported from another module):
-# s0, a_max, b, delta, v0, boost, min_gap, coolness, length, v_min, T_game, t_min, a_min, a_lim
+# s0, a_max, b, delta, v0, boost, min_gap, coolness, length, v_min, T_game, t_min, a_min, a_lim,
+# ease_off, ease_off_gap
 
 
 @functools.lru_cache(maxsize=64)
 def param_vector(p: IDMParams) -> np.ndarray:
     return np.array([p.s0, p.a_max, p.b, float(p.delta), p.v0, p.boost_speed, MIN_GAP,
                      ACC_COOLNESS, road.VEHICLE_LENGTH, games.V_MIN, games.SAFE_HEADWAY,
-                     games.T_MIN, road.A_MIN, road.A_MAX, float(p.ease_off)])
+                     games.T_MIN, road.A_MIN, road.A_MAX, float(p.ease_off), p.ease_off_gap])
 
 
 @njit(cache=True)
@@ -205,7 +214,7 @@ def reactive_idm(obs, headway, omega, prm, game, accel, reactive, yielding, last
     (``hold = 0``: every step decides afresh, the stateless path)."""
     s0, a_max, b, delta, v0, boost = prm[0], prm[1], prm[2], int(prm[3]), prm[4], prm[5]
     min_gap, cool, length, v_min, T, t_min = prm[6], prm[7], prm[8], prm[9], prm[10], prm[11]
-    a_min, a_lim, ease_off = prm[12], prm[13], prm[14] > 0.5
+    a_min, a_lim, ease_off, ease_gap = prm[12], prm[13], prm[14] > 0.5, prm[15]
     for i in range(obs.shape[0]):
         for k in range(obs.shape[1]):
             o = obs[i, k]
@@ -246,10 +255,12 @@ def reactive_idm(obs, headway, omega, prm, game, accel, reactive, yielding, last
             if yields:
                 a_virtual = _idm(v, av_gap, v - av_v, True, hw, s0, a_max, b, delta, v0,
                                  min_gap)
-                if ease_off and av_gap < 0.0:
+                if ease_off and av_gap < ease_gap:
                     # the projected AV is not ahead of the MV's front bumper (behind it, or
-                    # level and overlapping): no IDM leader, whose gap would be negative (IDM
-                    # then brakes fully: an MV level with an AV 20 m up the ramp stopped dead);
+                    # level and overlapping; with ease_off_gap > 0, closer than that): no IDM
+                    # leader, whose gap would be negative or tiny (IDM then brakes fully: an MV
+                    # level with an AV 20 m up the ramp stopped dead; ACC's (1 - c) IDM share
+                    # alone brakes at -6 m/s^2 behind a ramp vehicle entering 0.5 m ahead);
                     # the MV eases off to reach the conflict point T after the AV (the paper's
                     # mean-acceleration law), never braking harder than IDM would
                     t_after = max(t_av + T, t_min)

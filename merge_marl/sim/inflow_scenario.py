@@ -37,9 +37,14 @@ class InflowScenario(inflow.InflowDemand):
     reaction_delay: float = human.REACTION_DELAY
     mv_rule: str = human.DECISION_RULES[0]
     response_lag: float = human.RESPONSE_LAG
+    mv_ease_off_gap: float = 2.0
 
     def validate(self) -> None:
         super().validate()
+        if not (isinstance(self.mv_ease_off_gap, int | float)
+                and 0 <= self.mv_ease_off_gap <= 10):
+            raise ScenarioError(f"scenario field 'mv_ease_off_gap' must be in [0, 10] m, got "
+                                f"{self.mv_ease_off_gap!r}")
         if not (isinstance(self.name, str) and self.name):
             raise ScenarioError(f"scenario field 'name' must be a non-empty string, got "
                                 f"{self.name!r}")
@@ -152,6 +157,10 @@ class InflowInstance:
     @property
     def response_lag(self) -> float:
         return float(self.scenario.response_lag)
+
+    @property
+    def mv_ease_off_gap(self) -> float:
+        return float(self.scenario.mv_ease_off_gap)
 
 
 def _preset(name: str, demand: inflow.InflowDemand) -> InflowScenario:

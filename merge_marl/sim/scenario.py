@@ -54,6 +54,7 @@ class ScenarioInstance:
     mv_rule: str = human.DECISION_RULES[0]
     response_lag: float = human.RESPONSE_LAG
     n_av: int = 1
+    mv_ease_off_gap: float = 0.0
 
     @property
     def n_mv(self) -> int:
@@ -90,6 +91,8 @@ def _validate_common(sc: Scenario | RandomScenario) -> None:
            sc.conv_length, "must be in [10, 1000] m")
     _check(isinstance(sc.n_av, int) and not isinstance(sc.n_av, bool)
            and 0 <= sc.n_av <= MAX_AV, "n_av", sc.n_av, f"must be an integer in [0, {MAX_AV}]")
+    _check(_finite(sc.mv_ease_off_gap) and 0 <= sc.mv_ease_off_gap <= 10, "mv_ease_off_gap",
+           sc.mv_ease_off_gap, "must be in [0, 10] m")
     lo, hi = sc.headway_clip
     _check(_finite(lo) and _finite(hi) and 0.1 <= lo <= hi <= 10, "headway_clip",
            sc.headway_clip, "must be (lo, hi) with 0.1 <= lo <= hi <= 10 s")
@@ -107,7 +110,8 @@ class _CommonFields:
     (m), ``headway_clip`` (s), the built-in drivers' ``reaction_delay`` (s), ``mv_rule``
     and ``response_lag`` (s) (:mod:`merge_marl.sim.human`), and ``n_av``, the AVs on the ramp
     (0 to :data:`MAX_AV`; 1 in the paper): AV ``k > 0`` starts :data:`AV_SPACING` m behind AV
-    ``k - 1`` on the ramp at the same speed."""
+    ``k - 1`` on the ramp at the same speed; ``mv_ease_off_gap`` (m, the MVs'
+    :class:`merge_marl.sim.idm.IDMParams` ``ease_off_gap``; 0 in the paper's scenarios)."""
 
     duration_s: float = 30.0
     conv_length: float = road.CONV_LENGTH
@@ -116,6 +120,7 @@ class _CommonFields:
     mv_rule: str = human.DECISION_RULES[0]
     response_lag: float = human.RESPONSE_LAG
     n_av: int = 1
+    mv_ease_off_gap: float = 0.0
 
 
 #: Per-MV fields that accept one number for every MV.
@@ -202,7 +207,8 @@ class Scenario(_CommonFields):
         return ScenarioInstance(self.name, s, v, headway, omega_from_headway(headway),
                                 float(self.conv_length), float(self.duration_s),
                                 float(self.reaction_delay), self.mv_rule,
-                                float(self.response_lag), self.n_av)
+                                float(self.response_lag), self.n_av,
+                                float(self.mv_ease_off_gap))
 
 
 @dataclass(frozen=True)
@@ -265,7 +271,8 @@ class RandomScenario(_CommonFields):
         return ScenarioInstance(self.name, s, v, headway, omega_from_headway(headway),
                                 float(self.conv_length), float(self.duration_s),
                                 float(self.reaction_delay), self.mv_rule,
-                                float(self.response_lag), self.n_av)
+                                float(self.response_lag), self.n_av,
+                                float(self.mv_ease_off_gap))
 
 
 AnyScenario = Scenario | RandomScenario
