@@ -133,7 +133,7 @@ def figure(rows: list[dict], path: Path, window: int = 20) -> None:
         a.grid(alpha=0.3)
     ax[1].set_ylim(0, 1.02)
     ax[2].set_ylim(0, None)
-    fig.suptitle(f"PPO on merge_v1 (S1, S2, S3, random; training episodes; bold: mean of "
+    fig.suptitle(f"PPO on merge_v2 (S1, S2, S3, random; training episodes; bold: mean of "
                  f"{window} rollouts)")
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

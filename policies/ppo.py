@@ -1,7 +1,8 @@
 """The learned baseline: a PPO policy trained on the vector env, run in NumPy alone.
 
-Trained by ``benchmarks/train_ppo.py`` (Stable-Baselines3 PPO, optional extra ``rl``) for
-**6,004,736 env steps, 411 s of wall time** on the 2-core reference machine; the training facts
+Trained by ``benchmarks/train_ppo.py`` (Stable-Baselines3 PPO, optional extra ``rl``) on the
+merge_v2 AV observation (``AV_OBS_DIM`` = 60 floats, :mod:`merge_marl.sim.observation`) for
+**6,004,736 env steps, 366 s of wall time** on the 2-core reference machine; the training facts
 (env steps, wall time, scenarios, seed) are stored in the weights file and returned by
 :func:`training_facts`. What it saw: S1, S2, S3 and the random family (8 sub-envs
 each, ``MergeVectorEnv(autoreset_mode="same_step")`` joined by
@@ -14,11 +15,12 @@ Inference, exactly SB3's deterministic ``predict``: ``x = clip((obs - mean) / sq
 -clip, clip)``; two tanh layers of 64; the linear output is the Gaussian's mean ``u`` in the
 unit box, clipped to ``[-1, 1]`` and mapped onto the AV's action box
 (:func:`merge_marl.sim.road.scale_action`: ``[-6, 3]`` m/s^2, ``[-1.5, 1.5]`` m/s).
-No torch at run time; weights in ``ppo_weights.npz`` beside this module (39 kB).
+No torch at run time; weights in ``ppo_weights.npz`` beside this module (40 kB).
 
-What it does (docs/rl.md): merges in every S1-S3 evaluation episode without collision, by
-accelerating and cutting in (the MVs brake hard for it: the reward has no term for them); on
-the random family it merged 27 and collided in 5 of 40 fresh episodes.
+What it does (docs/rl.md, fresh seeds 5000-5039 per scenario): merges in all 40 S1, S2 and S3
+episodes without collision, ahead of the platoon leader ``mv_4``, accelerating at the box's
+3 m/s^2 (the reward has no term for the MVs); on the random family it merged in 16 and collided
+in 5 of 40.
 """
 
 from __future__ import annotations
@@ -51,7 +53,8 @@ def training_facts(path: str | Path = WEIGHTS) -> dict[str, Any]:
 
 def unit_actions(obs: np.ndarray, path: str | Path = WEIGHTS) -> np.ndarray:
     """SB3's deterministic action (the Gaussian mean, unit box, not yet clipped) for
-    observations ``obs`` ``(..., 56)``: the pure-NumPy forward pass."""
+    observations ``obs`` ``(..., AV_OBS_DIM)`` (60 floats, the merge_v2 AV layout of
+    :mod:`merge_marl.sim.observation`): the pure-NumPy forward pass."""
     return _forward(_load(str(path)), obs)
 
 
@@ -82,8 +85,8 @@ class PPOPolicy:
         self.last_decision: dict = {}
 
     def reset(self, agent: str, seed: int | None = None) -> None:
-        if agent != "av_0":
-            raise ValueError(f"PPOPolicy drives the AV (av_0), not {agent!r}")
+        if not agent.startswith("av_"):
+            raise ValueError(f"PPOPolicy drives an AV (av_k), not {agent!r}")
         self.last_decision = {"decision": "learned"}
 
     def act(self, obs: np.ndarray) -> np.ndarray:
