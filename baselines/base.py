@@ -24,7 +24,7 @@ for the MPC-based ones, the longitudinal QP and the 2x2 forward simulation (:cla
   again);
 * after the merge: IDM car-following (``v0 = v_des``, 1 s headway) behind the nearest MV ahead;
   before it, the command is capped by IDM toward the ramp leader when there is one
-  (:func:`merge_marl.planning.priority.ramp_leader_cap`, the same headway): ramp vehicles
+  (:func:`merge_marl.planning.priority.ramp_vehicle_cap`, the same headway): ramp vehicles
   follow each other, and the ramp lane's order decides between AVs;
 * any exception inside the planner: the MPC's fallback (comfortable braking), counted in
   ``solver_failures``; ``act`` never raises.
@@ -43,7 +43,7 @@ from merge_marl.planning.mpc import U_MAX, U_MIN, LongitudinalMPC, MPCResult, co
 from merge_marl.planning.priority import (
     Observed,
     PriorityQueue,
-    ramp_leader_cap,
+    ramp_vehicle_cap,
     unpack_av_obs,
 )
 from merge_marl.sim import road
@@ -163,7 +163,8 @@ class BasePlanner:
     def _act(self, o: Observed) -> tuple[float, float]:
         if o.merged:
             self._decision = {"decision": "merged", "opponent": None}
-            return self._follow(o), (road.VY_MAX if o.y < road.LANE_WIDTH else 0.0)
+            accel = min(self._follow(o), ramp_vehicle_cap(o, FOLLOW_HEADWAY, self.v_des))
+            return max(accel, U_MIN), (road.VY_MAX if o.y < road.LANE_WIDTH else 0.0)
         if self._k >= len(self._plan) or self._step % self.decision_every == 0:
             self.decisions += 1
             self._plan, self._decision = self.decide(o)
@@ -174,7 +175,7 @@ class BasePlanner:
         if o.s >= 0.0:
             cap = end_of_lane_cap(o.v, o.conv_remaining, U_MIN, END_RESERVE_DECEL)
             accel = max(min(accel, cap), U_MIN)
-        accel = min(accel, ramp_leader_cap(o, FOLLOW_HEADWAY, self.v_des))  # inf: no leader
+        accel = min(accel, ramp_vehicle_cap(o, FOLLOW_HEADWAY, self.v_des))  # inf: no leader
         vy = 0.0
         if o.s >= 0.0:
             vy = road.VY_MAX if lateral_gap_ok(o) else (-road.VY_MAX if o.y > 0 else 0.0)

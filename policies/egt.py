@@ -51,7 +51,7 @@ from merge_marl.planning.priority import (
     Observed,
     PriorityQueue,
     arrival_times,
-    ramp_leader_cap,
+    ramp_vehicle_cap,
     unpack_av_obs,
 )
 from merge_marl.policies.style import StyleEstimator
@@ -179,7 +179,7 @@ class EGTPolicy:
         if not self._emergency(o):  # the comfort bounds, except in an emergency
             accel = float(np.clip(accel, *COMFORT_ACCEL))
         # follow the ramp leader (several ramp vehicles): braking for it overrides comfort
-        cap = ramp_leader_cap(o, self.T, self.v_des)
+        cap = ramp_vehicle_cap(o, self.T, self.v_des)
         if cap < accel:
             accel = max(cap, road.A_MIN)
         self._step += 1

@@ -11,7 +11,10 @@ planner and reads only the AV observation (:mod:`merge_marl.sim.observation`).
   (:func:`merge_marl.sim.gap_acceptance.lane_end_gap`), so a driver that finds no acceptable gap
   stops short of it and waits; the ramp vehicle ahead of it in the ramp lane (its ramp leader,
   several ramp vehicles); once the lateral move has started, the main-lane vehicle ahead (the
-  nearest binds). After the merge, IDM to the main-lane leader.
+  nearest binds). **After the merge it is a main-road driver**: the MV model's reactive IDM
+  (:func:`merge_marl.sim.idm.reactive_idm`, its headway, style ``omega(T)``, the decision
+  hysteresis) with the signalling ramp vehicle cutting in ahead of it (observation fields 6-9)
+  as its challenger: a human who has merged yields to the next ramp vehicle as any MV does. After the merge, IDM to the main-lane leader.
 * **Lateral**: in the convergence area, the driver starts its lane change when the gap beside
   it passes the critical-gap test on both sides
   (:func:`merge_marl.sim.gap_acceptance.accepts_gap`, its own lead and lag critical time gaps
@@ -41,7 +44,9 @@ from merge_marl.sim.gap_acceptance import (
     lane_end_gap,
     sample_critical_gaps,
 )
-from merge_marl.sim.idm import IDMParams, idm_acceleration, lag_step
+from merge_marl.sim.human import omega_from_headway
+from merge_marl.sim.idm import IDMParams, idm_acceleration, lag_step, param_vector, reactive_idm
+from merge_marl.sim.observation import MV_OBS_DIM
 
 #: Lateral speed of the lane change (m/s): the road's human-like one, as EGT's.
 LATERAL_SPEED = road.LANE_CHANGE_SPEED
@@ -81,6 +86,15 @@ class RampIDMPolicy:
         self._applied = np.zeros((1, 1))
         self._lagged = np.zeros(1, dtype=bool)
         self._changing = False
+        # after the merge it drives as the MV model does (a main-road driver): its reactive IDM
+        # with the decision hysteresis, style omega(T)
+        self._prm = param_vector(self.params)
+        self._omega = np.full((1, 1), float(omega_from_headway(self.headway)))
+        self._hw = np.full((1, 1), self.headway)
+        self._mv_out = (np.zeros((1, 1)), np.zeros((1, 1), dtype=bool),
+                        np.zeros((1, 1), dtype=bool))
+        self._last = np.full((1, 1), -1, dtype=np.int8)
+        self._since = np.zeros((1, 1), dtype=np.int64)
         self.last_decision: dict = {}
 
     def reset(self, agent: str, seed: int | None = None) -> None:
@@ -91,7 +105,32 @@ class RampIDMPolicy:
         self._applied[:] = 0.0
         self._lagged[:] = False
         self._changing = False
+        self._last[:] = -1
+        self._since[:] = 0
         self.last_decision = {}
+
+    def _as_main_road_driver(self, o: np.ndarray) -> float:
+        """The MV model's commanded acceleration (m/s^2) for this driver once merged, from its
+        (delayed) AV-layout observation: its main-lane leader and follower from the slots, its
+        challenger (fields 6-9: the signalling ramp vehicle cutting in ahead) as the "AV"."""
+        s = float(o[0])
+        u = unpack_av_obs(o)
+        mv = np.zeros(MV_OBS_DIM)
+        mv[0:3] = o[0:3]
+        ahead, behind = u.mv_s >= s, u.mv_s < s
+        if ahead.any():
+            j = int(np.argmin(np.where(ahead, u.mv_s, np.inf)))
+            mv[3:7] = [1.0, u.mv_s[j], u.mv_v[j], u.mv_a[j]]
+        if behind.any():
+            j = int(np.argmax(np.where(behind, u.mv_s, -np.inf)))
+            mv[7:11] = [1.0, u.mv_s[j], u.mv_v[j], u.mv_a[j]]
+        if u.ramp_vehicle is not None:
+            mv[11:14] = u.ramp_vehicle
+            mv[15] = 1.0  # it signals: it has not merged
+        accel, reactive, yielding = self._mv_out
+        reactive_idm(mv.reshape(1, 1, -1), self._hw, self._omega, self._prm, True, accel,
+                     reactive, yielding, self._last, self._since, self.params.hold_steps)
+        return float(accel[0, 0])
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         o = self._delay.push(np.asarray(obs, dtype=np.float64))
@@ -103,17 +142,16 @@ class RampIDMPolicy:
             self._changing = bool(accepts_gap(s, v, lead_s, lead_v, lag_s, lag_v,
                                               self.critical))
         gaps = []  # (bumper gap, leader speed) of everything this driver follows
-        if not math.isnan(lead_s) and (merged or self._changing):
+        if not math.isnan(lead_s) and self._changing and not merged:
             gaps.append((lead_s - s - road.VEHICLE_LENGTH, lead_v))
         if not merged:
             gaps.append((lane_end_gap(s, conv_end), 0.0))
             if o[6] > 0.5:  # the ramp vehicle ahead of it in the ramp lane
                 gaps.append((float(o[7]) - s - road.VEHICLE_LENGTH, float(o[8])))
-        if gaps:
             cmd = min(idm_acceleration(v, g, v - lv, self.headway, self.params)
                       for g, lv in gaps)
         else:
-            cmd = idm_acceleration(v, math.inf, 0.0, self.headway, self.params)
+            cmd = self._as_main_road_driver(o)
         cmd = min(max(cmd, road.A_MIN), road.A_MAX)
         lag_step(self._applied, np.array([[cmd]]), self.params.lag_gain,
                  self.params.emergency_decel, self._lagged)

@@ -167,18 +167,23 @@ class MergeParallelEnv(ParallelEnv):
         self._no_merge = np.zeros(n, dtype=bool)
 
     # ------------------------------------------------------------------ spaces
+    # Spaces are seeded at creation with the agent's index in possible_agents: an agent that
+    # joins mid-episode samples the same actions in two envs (PettingZoo's seed test seeds
+    # only the agents present at reset); seed them again for another stream.
     @functools.cache  # noqa: B019 - one env, a bounded pool of agents
     def observation_space(self, agent: str) -> spaces.Box:
         self._check_agent(agent)
         dim = MV_OBS_DIM if agent_kind(agent) == "mv" else AV_OBS_DIM
-        return spaces.Box(-OBS_BOUND, OBS_BOUND, (dim,), np.float32)
+        return spaces.Box(-OBS_BOUND, OBS_BOUND, (dim,), np.float32,
+                          seed=self.possible_agents.index(agent))
 
     @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Box:
         self._check_agent(agent)
+        seed = self.possible_agents.index(agent)
         if agent_kind(agent) == "mv":
-            return spaces.Box(MV_ACTION_LOW, MV_ACTION_HIGH, dtype=np.float32)
-        return spaces.Box(AV_ACTION_LOW, AV_ACTION_HIGH, dtype=np.float32)
+            return spaces.Box(MV_ACTION_LOW, MV_ACTION_HIGH, dtype=np.float32, seed=seed)
+        return spaces.Box(AV_ACTION_LOW, AV_ACTION_HIGH, dtype=np.float32, seed=seed)
 
     def _check_agent(self, agent: str) -> None:
         if agent not in self.possible_agents:

@@ -19,7 +19,8 @@ Metrics (:func:`traffic_metrics`, keys :data:`TRAFFIC_EPISODE_METRICS`): the tra
 of :mod:`merge_marl.eval.traffic`, the episode's collision, MV comfort and TTC exposure (the
 suite's functions on the traffic form), per-AV outcomes aggregated over the episode's AVs
 (``all_avs_merged`` and ``av_merge_rate`` over the AVs that reached the convergence area,
-``style_error`` the mean of the AVs' own style errors), ``forced_stops``, the AVs' solver failures and decision latency.
+``style_error`` the mean of the AVs' own style errors), ``forced_stops``, the AVs' solver
+failures and decision latency.
 """
 
 from __future__ import annotations

@@ -9,9 +9,9 @@ game is with the next MV. Everything comes from the AV's own observation.
 
 Several ramp vehicles (the inflow family, ``n_av > 1``): AVs play no game against each other
 or against human ramp drivers. Between ramp vehicles the ramp lane's order decides: each
-follows its ramp leader (:func:`ramp_leader_cap`) and merges after it; a ramp vehicle that has
-merged is a main-lane vehicle the AV keeps its gaps to, never an opponent (only main-road MVs
-react to a cut-in as the game assumes).
+follows its ramp leader and merges after it (:func:`ramp_vehicle_cap`); a ramp vehicle that
+has merged is a main-lane vehicle the AV keeps its gaps to, never an opponent (only main-road
+MVs react to a cut-in as the game assumes); a merged AV lets the next ramp vehicle in.
 
 The AV's own arrival is projected at its current speed (Algorithm 1, EGT's queue) or, with
 ``PriorityQueue(av_accel=a, v_des=v)``, at the earliest time it reaches the conflict point
@@ -46,8 +46,9 @@ class Observed:
     mv_s: np.ndarray  # 100000 + k (av_k), 200000 + k (hv_k)
     mv_v: np.ndarray
     mv_a: np.ndarray
-    #: ``(s, v, a)`` of the ramp vehicle directly ahead in the ramp lane, None when there is none
-    ramp_leader: tuple[float, float, float] | None = None
+    #: ``(s, v, a)`` of the ramp vehicle that concerns the AV (observation fields 6-9): before
+    #: its merge its ramp leader, after it its challenger; None when there is none
+    ramp_vehicle: tuple[float, float, float] | None = None
 
     @property
     def main_road(self) -> np.ndarray:
@@ -66,7 +67,7 @@ def unpack_av_obs(obs: np.ndarray) -> Observed:
     return Observed(s=float(obs[0]), v=float(obs[1]), a=float(obs[2]), y=float(obs[3]),
                     conv_remaining=float(obs[4]), merged=bool(obs[5] > 0.5),
                     ids=rows[:, 1].astype(int), mv_s=rows[:, 2], mv_v=rows[:, 3],
-                    mv_a=rows[:, 4], ramp_leader=lead)
+                    mv_a=rows[:, 4], ramp_vehicle=lead)
 
 
 def reachable_arrival(d: float, v: float, accel: float, v_des: float) -> float:
@@ -143,16 +144,30 @@ class PriorityQueue:
         return sorted(keys, key=lambda a: (keys[a], a))
 
 
-def ramp_leader_cap(o: Observed, headway: float, v0: float) -> float:
-    """The IDM acceleration (m/s^2) toward the AV's ramp leader (the ramp vehicle directly
-    ahead of it in the ramp lane), ``inf`` when there is none: every AV planner caps its
-    command with it, so ramp vehicles follow each other (IDM: ``a_max`` 1.5 m/s^2, ``b`` 2
-    m/s^2, ``s0`` 2 m, desired speed ``v0`` (m/s), time headway ``headway`` (s))."""
-    if o.ramp_leader is None or o.merged:
+def ramp_vehicle_cap(o: Observed, headway: float, v0: float) -> float:
+    """The acceleration (m/s^2) every AV planner caps its command with because of another ramp
+    vehicle, ``inf`` when none concerns it:
+
+    * before its merge, IDM toward its **ramp leader** (the ramp vehicle directly ahead of it in
+      the ramp lane): ramp vehicles follow each other;
+    * after its merge, ACC (IDM blended with the constant-acceleration heuristic, the MV model's
+      response to a cut-in, :func:`merge_marl.sim.idm.acc_acceleration`) toward its
+      **challenger** (the signalling ramp vehicle that would cut in ahead of it) once that one
+      is inside the convergence area and ahead of it: a merged AV lets the next ramp vehicle in
+      as an MV would, instead of driving into it.
+
+    IDM: ``a_max`` 1.5 m/s^2, ``b`` 2 m/s^2, ``s0`` 2 m, desired speed ``v0`` (m/s), time headway
+    ``headway`` (s)."""
+    if o.ramp_vehicle is None:
         return math.inf
-    from merge_marl.sim.idm import IDMParams, idm_acceleration
+    from merge_marl.sim.idm import IDMParams, acc_acceleration, idm_acceleration
     from merge_marl.sim.road import VEHICLE_LENGTH
 
-    s, v, _ = o.ramp_leader
-    return float(idm_acceleration(o.v, s - o.s - VEHICLE_LENGTH, o.v - v, headway,
-                                  IDMParams(v0=v0)))
+    s, v, a = o.ramp_vehicle
+    gap = s - o.s - VEHICLE_LENGTH
+    p = IDMParams(v0=v0)
+    if not o.merged:
+        return float(idm_acceleration(o.v, gap, o.v - v, headway, p))
+    if s < 0.0 or s <= o.s:
+        return math.inf
+    return acc_acceleration(o.v, gap, v, a, headway, p)

@@ -351,6 +351,17 @@ def _idm_many(v, gap, dv, T, v0, prm, out):
                       prm[0], prm[1], prm[2], int(prm[3]), v0[i], prm[6])
 
 
+def acc_acceleration(v: float, gap: float, v_lead: float, a_lead: float, T: float,
+                     p: IDMParams = IDMParams(), v0: float | None = None) -> float:
+    """Treiber & Kesting's ACC acceleration (m/s^2) of one vehicle at speed ``v`` (m/s) behind
+    a leader ``gap`` m ahead (bumper to bumper) at ``v_lead`` (m/s) accelerating at ``a_lead``
+    (m/s^2): IDM with time headway ``T`` (s) blended with the constant-acceleration heuristic
+    (the MV model's response to a cut-in, :func:`_acc_blend`)."""
+    a_idm = idm_acceleration(float(v), float(gap), float(v) - float(v_lead), float(T), p, v0)
+    return float(_acc_blend(a_idm, float(v), float(v_lead), float(a_lead), float(gap), p.a_max,
+                            p.b, MIN_GAP, ACC_COOLNESS))
+
+
 def idm_acceleration(v, gap, dv, T, p: IDMParams = IDMParams(), v0: float | None = None):
     """IDM acceleration (m/s^2), broadcasting; ``gap = inf`` means no leader (free road)."""
     v0 = p.v0 if v0 is None else v0

@@ -162,13 +162,15 @@ def _neighbour_fields(out, k, s, v, a, b, j):
 
 
 @njit(cache=True)
-def challenger(s, v, active, ramp, merged, b, i, v_min):
+def challenger(s, v, active, ramp, merged, b, i, v_min, ahead_only=False):
     """The ramp vehicle main-road vehicle ``i`` of row ``b`` reacts to (-1: none), by motion and
     signal only. Among the signalling (active, unmerged) ramp vehicles, with arrival times at
     their conflict points at current speeds (floored at ``v_min``), as the MV model projects
     them: the latest one to arrive before the MV (directly ahead of it in arrival order); if
     none arrives before it, the first to arrive after it. With no signalling ramp vehicle, the
-    merged ramp vehicle nearest to it (its signal off). With one ramp vehicle, that vehicle."""
+    merged ramp vehicle nearest to it (its signal off). With one ramp vehicle, that vehicle.
+    ``ahead_only``: only the one arriving before it (-1 if none): a merged ramp vehicle's
+    challenger, the one that would cut in ahead of it."""
     N = s.shape[1]
     best_before, t_before = -1, -math.inf
     best_after, t_after = -1, math.inf
@@ -189,7 +191,7 @@ def challenger(s, v, active, ramp, merged, b, i, v_min):
                 best_before, t_before = c, t_c
         elif t_c < t_after:
             best_after, t_after = c, t_c
-    if best_before >= 0:
+    if best_before >= 0 or ahead_only:
         return best_before
     if best_after >= 0:
         return best_after
@@ -227,10 +229,11 @@ def mv_observations(s, v, a, y, active, ramp, merged, leader, follower, v_min, o
 
 
 @njit(cache=True)
-def av_observations(s, v, a, y, active, merged, kind, number, ramp_leader, conv_length,
-                    egos, n_slots, out):
+def av_observations(s, v, a, y, active, ramp, merged, kind, number, ramp_leader, conv_length,
+                    egos, n_slots, v_min, out):
     """Fill ``out`` ``(B, E, 10 + 5 n_slots)`` with the AV observation of vehicle ``egos[b, e]``
-    (-1: zeros): ego fields, its ramp leader, then the ``n_slots`` nearest other main-lane
+    (-1: zeros): ego fields, its ramp vehicle (unmerged: its ramp leader; merged: its
+    :func:`challenger` ahead), then the ``n_slots`` nearest other main-lane
     vehicles by ``|s_j - s_ego|`` (ties by index), nearest first, as [1, id, s, v, a] with
     ``id = kind * ID_STRIDE + number``; zeros pad."""
     B, N = s.shape
@@ -250,7 +253,11 @@ def av_observations(s, v, a, y, active, merged, kind, number, ramp_leader, conv_
             o[3] = y[b, g]
             o[4] = conv_length[b] - s[b, g]
             o[5] = 1.0 if merged[b, g] else 0.0
-            _neighbour_fields(o, 6, s, v, a, b, ramp_leader[b, g])
+            if merged[b, g]:  # its challenger: the signalling ramp vehicle cutting in ahead
+                _neighbour_fields(o, 6, s, v, a, b,
+                                  challenger(s, v, active, ramp, merged, b, g, v_min, True))
+            else:
+                _neighbour_fields(o, 6, s, v, a, b, ramp_leader[b, g])
             for i in range(N):
                 lane[i] = i != g and active[b, i] and merged[b, i]
                 dist[i] = abs(s[b, i] - s[b, g])

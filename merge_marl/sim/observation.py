@@ -9,8 +9,10 @@ main road); speeds in m/s; accelerations in m/s^2 (the one applied in the last s
 
     0 s   1 v   2 a   3 y (lateral offset, m)   4 conv_remaining (m to the end of the
     convergence area)   5 merged (0/1)
-    6 ramp_leader_present  7 ramp_leader_s  8 ramp_leader_v  9 ramp_leader_a  (the ramp
-      vehicle directly ahead in the ramp lane, while both are unmerged; merge_v2)
+    6 ramp_present  7 ramp_s  8 ramp_v  9 ramp_a  (merge_v2: the ramp vehicle that concerns
+      it: before its merge, its ramp leader, the ramp vehicle directly ahead in the ramp lane;
+      after, its challenger, the signalling ramp vehicle that would cut in ahead of it by the
+      MV model's rule, :func:`merge_marl.sim.kernels.challenger`; zeros for none)
     then K slots, the nearest other main-lane vehicles by |s_j - s_av| (MVs, and ramp vehicles
     that have merged), nearest first, each [present (0/1), id, s, v, a]; absent slots are all
     zero. ``id = kind * 100000 + number``: the MV number k of mv_k (kind 0), 100000 + k for
@@ -42,8 +44,8 @@ from merge_marl.sim import kernels
 from merge_marl.sim.world import ID_STRIDE, KIND_NAMES, World
 
 AV_SLOTS = 10
-AV_EGO_FIELDS = ("s", "v", "a", "y", "conv_remaining", "merged", "ramp_leader_present",
-                 "ramp_leader_s", "ramp_leader_v", "ramp_leader_a")
+AV_EGO_FIELDS = ("s", "v", "a", "y", "conv_remaining", "merged", "ramp_present", "ramp_s",
+                 "ramp_v", "ramp_a")
 AV_SLOT_FIELDS = ("present", "id", "s", "v", "a")
 AV_OBS_DIM = len(AV_EGO_FIELDS) + len(AV_SLOT_FIELDS) * AV_SLOTS
 
@@ -77,9 +79,9 @@ def av_observations(world: World, dtype: type = np.float64,
     ego = np.zeros((B, 1), dtype=np.int64) if egos is None else \
         np.ascontiguousarray(egos, dtype=np.int64)
     out = np.empty((B, ego.shape[1], AV_OBS_DIM), dtype=dtype)
-    kernels.av_observations(world.s, world.v, world.a, world.y, world.active, world.merged,
-                            world.kind, world.number, world.ramp_leader, world.conv_length,
-                            ego, AV_SLOTS, out)
+    kernels.av_observations(world.s, world.v, world.a, world.y, world.active, world.ramp,
+                            world.merged, world.kind, world.number, world.ramp_leader,
+                            world.conv_length, ego, AV_SLOTS, games.V_MIN, out)
     return out[:, 0] if egos is None else out
 
 
@@ -137,7 +139,7 @@ def decode(agent: str, obs: np.ndarray) -> dict[str, Any]:
         values = obs.tolist()
         view: dict[str, Any] = dict(zip(AV_EGO_FIELDS, values, strict=False))
         view["merged"] = values[5] > 0.5
-        view["ramp_leader_present"] = values[6] > 0.5
+        view["ramp_present"] = values[6] > 0.5
         width = len(AV_SLOT_FIELDS)
         rows = (values[j:j + width] for j in range(len(AV_EGO_FIELDS), AV_OBS_DIM, width))
         view["mvs"] = [
@@ -157,16 +159,16 @@ def decode(agent: str, obs: np.ndarray) -> dict[str, Any]:
 
 def av_observation(s: float, v: float, *, a: float = 0.0, y: float = 0.0,
                    conv_remaining: float = 100.0, merged: bool = False,
-                   ramp_leader: tuple[float, float, float] | None = None,
+                   ramp_vehicle: tuple[float, float, float] | None = None,
                    mvs: Any = ()) -> np.ndarray:
     """One AV observation built by hand (float32, the layout above): ego ``s`` (m), ``v``
-    (m/s), ``a`` (m/s^2), ``y`` (m), ``conv_remaining`` (m), ``merged``; ``ramp_leader`` =
-    ``(s, v, a)`` or None; ``mvs`` = ``[(id, s, v), ...]`` or ``[(id, s, v, a), ...]`` in the
+    (m/s), ``a`` (m/s^2), ``y`` (m), ``conv_remaining`` (m), ``merged``; ``ramp_vehicle`` =
+    ``(s, v, a)`` (the ramp leader, or after the merge the challenger) or None; ``mvs`` = ``[(id, s, v), ...]`` or ``[(id, s, v, a), ...]`` in the
     first slots (at most ``AV_SLOTS``). For tests and for planners' own unit tests."""
     obs = np.zeros(AV_OBS_DIM, dtype=np.float32)
     obs[:6] = [s, v, a, y, conv_remaining, 1.0 if merged else 0.0]
-    if ramp_leader is not None:
-        obs[6:10] = [1.0, *ramp_leader]
+    if ramp_vehicle is not None:
+        obs[6:10] = [1.0, *ramp_vehicle]
     mvs = list(mvs)
     if len(mvs) > AV_SLOTS:
         raise ValueError(f"at most {AV_SLOTS} observed vehicles, got {len(mvs)}")
