@@ -14,7 +14,7 @@ planner and reads only the AV observation (:mod:`merge_marl.sim.observation`).
   nearest binds). **After the merge it is a main-road driver**: the MV model's reactive IDM
   (:func:`merge_marl.sim.idm.reactive_idm`, its headway, style ``omega(T)``, the decision
   hysteresis) with the signalling ramp vehicle cutting in ahead of it (observation fields 6-9)
-  as its challenger: a human who has merged yields to the next ramp vehicle as any MV does. After the merge, IDM to the main-lane leader.
+  as its challenger: a human who has merged yields to the next ramp vehicle as any MV does.
 * **Lateral**: in the convergence area, the driver starts its lane change when the gap beside
   it passes the critical-gap test on both sides
   (:func:`merge_marl.sim.gap_acceptance.accepts_gap`, its own lead and lag critical time gaps

@@ -127,7 +127,7 @@ def test_aec_api_and_seed_and_max_cycles():
 
 def _random_rollout(scenario: str, seed: int, controlled=("av", "mv", "hv"), **kw):
     env = merge_marl.parallel_env(scenario, controlled=controlled, **kw)
-    obs, infos = env.reset(seed=seed)
+    obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     history = [(sorted(obs), None)]
     while env.agents:
@@ -135,7 +135,7 @@ def _random_rollout(scenario: str, seed: int, controlled=("av", "mv", "hv"), **k
         actions = {a: env.action_space(a).low * 0 + rng.uniform(-0.3, 0.3,
                                                                 env.action_space(a).shape)
                    for a in env.agents}
-        obs, rew, term, trunc, infos = env.step(actions)
+        obs, rew, term, trunc, _infos = env.step(actions)
         history.append((sorted(obs), {a: (rew[a], term[a], trunc[a]) for a in obs}))
     return env, history
 
@@ -214,7 +214,7 @@ def test_only_avs_controlled_the_rest_driven_inside_the_env():
             if a not in pols:
                 pols[a] = merge_marl.make_policy("pgame")
                 pols[a].reset(a, 5)
-        obs, rew, term, trunc, infos = env.step({a: pols[a].act(obs[a]) for a in env.agents})
+        obs, rew, _term, _trunc, infos = env.step({a: pols[a].act(obs[a]) for a in env.agents})
         for a, r in rew.items():
             rewards[a] = rewards.get(a, 0.0) + r
         merged |= {a for a in infos if infos[a]["merged"]}

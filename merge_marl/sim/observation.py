@@ -163,8 +163,9 @@ def av_observation(s: float, v: float, *, a: float = 0.0, y: float = 0.0,
                    mvs: Any = ()) -> np.ndarray:
     """One AV observation built by hand (float32, the layout above): ego ``s`` (m), ``v``
     (m/s), ``a`` (m/s^2), ``y`` (m), ``conv_remaining`` (m), ``merged``; ``ramp_vehicle`` =
-    ``(s, v, a)`` (the ramp leader, or after the merge the challenger) or None; ``mvs`` = ``[(id, s, v), ...]`` or ``[(id, s, v, a), ...]`` in the
-    first slots (at most ``AV_SLOTS``). For tests and for planners' own unit tests."""
+    ``(s, v, a)`` (the ramp leader, or after the merge the challenger) or None; ``mvs`` =
+    ``[(id, s, v), ...]`` or ``[(id, s, v, a), ...]`` in the first slots (at most
+    ``AV_SLOTS``). For tests and for planners' own unit tests."""
     obs = np.zeros(AV_OBS_DIM, dtype=np.float32)
     obs[:6] = [s, v, a, y, conv_remaining, 1.0 if merged else 0.0]
     if ramp_vehicle is not None:
