@@ -225,7 +225,7 @@ def test_metric_info_covers_every_metric():
         info = metrics.metric_info(name)
         assert set(info) == {"unit", "better", "description"}
         assert info["better"] in ("lower", "higher", None)
-    assert set(METRIC_INFO) <= set(m)
+    assert set(METRIC_INFO) - set(metrics.INFLOW_ONLY_METRICS) <= set(m)
     with pytest.raises(KeyError):
         metrics.metric_info("nope")
 

@@ -172,7 +172,8 @@ def test_compute_traffic_and_info():
         assert set(info) == set(sample), name
         assert isinstance(info["unit"], str) and isinstance(info["description"], str)
         assert info["better"] in ("higher", "lower", None)
-    assert not set(TRAFFIC_METRIC_INFO) & set(METRIC_INFO)  # no clash when merged into one table
+    # merged into the one table, unchanged
+    assert all(METRIC_INFO[name] == info for name, info in TRAFFIC_METRIC_INFO.items())
 
 
 def test_v_free_default_is_the_idm_desired_speed():

@@ -14,23 +14,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 from merge_marl.envs.drivers import mv_factory
 from merge_marl.envs.parallel import parallel_env
 from merge_marl.eval import metrics
-from merge_marl.eval.trajectory import Recorder, Trajectory
+from merge_marl.eval.trajectory import Episode, Recorder
 from merge_marl.registry import Policy, make_policy
 from merge_marl.sim.scenario import AnyScenario
-
-
-@dataclass
-class Episode:
-    """A finished episode: its :class:`Trajectory` and its metrics (:func:`metrics.compute`)."""
-
-    trajectory: Trajectory
-    metrics: dict[str, Any]
 
 
 def _policy_name(spec: Any) -> str:
@@ -53,7 +44,18 @@ def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, see
     reset. ``overrides`` go to :func:`merge_marl.parallel_env` (scenario fields such as
     ``duration_s``, or ``max_cycles``, or ``render_mode``). ``on_step(env)``, when given, is
     called after the reset and after every step (e.g. to collect rendered frames).
+
+    An inflow scenario runs :func:`merge_marl.eval.traffic_episode.run_traffic_episode` (every
+    AV its own ``av_policy`` instance, human ramp drivers ``ramp-idm``; its trajectory is the
+    traffic form and its metrics the traffic metrics).
     """
+    from merge_marl.sim.scenario import get_scenario, is_inflow
+
+    if is_inflow(get_scenario(scenario)):  # several AVs and human ramp drivers, in traffic
+        from merge_marl.eval.traffic_episode import run_traffic_episode
+        return run_traffic_episode(scenario, av_policy, seed, mv_policy=mv_policy,
+                                   av_kwargs=av_kwargs, mv_kwargs=mv_kwargs, on_step=on_step,
+                                   **overrides)
     av_kwargs = dict(av_kwargs or {})
     mv_kwargs = dict(mv_kwargs or {})
     if isinstance(av_policy, str):

@@ -11,7 +11,9 @@ remained. Paired differences ``policy - reference`` use the episodes both comple
 
 The Markdown table is the paper's Table III turned so that each policy is a row (it stays readable
 for any number of policies): the five Table III metrics as columns, ``mean [95% CI]`` per cell,
-the best mean per column in bold, then a table of paired differences versus the first policy.
+the best mean per column in bold, then a table of paired differences versus the first policy. An
+inflow scenario's table has the traffic columns instead (:data:`TRAFFIC_COLUMNS`: throughput,
+total delay, ramp merge rate and wait, collision rate, MV jerk, TET).
 """
 
 from __future__ import annotations
@@ -61,6 +63,29 @@ TABLE_III_READING: tuple[Column, ...] = (
     Column("mean_jerk_mv_max", "Max over episodes of mean jerk (m/s^3)", "lower"),
     *TABLE_III[2:5],
 )
+
+
+#: The columns of an inflow scenario (mixed-autonomy traffic).
+TRAFFIC_COLUMNS: tuple[Column, ...] = (
+    Column("throughput_vph", "Throughput (veh/h)", "higher"),
+    Column("total_delay_s", "Total delay (s)", "lower"),
+    Column("ramp_merge_rate", "Ramp merge rate (%)", "higher", 100.0),
+    Column("ramp_wait_s", "Ramp wait (s)", "lower"),
+    Column("collision_rate", "Collision rate (%)", "lower", 100.0),
+    Column("mean_jerk_mv", "Mean MV jerk (m/s^3)", "lower"),
+    Column("max_jerk_mv", "Max MV jerk (m/s^3)", "lower"),
+    Column("ttc_exposure", "TET (s)", "lower"),
+)
+
+
+def is_traffic_scenario(name: str) -> bool:
+    """Whether the scenario ``name`` (a preset or a file) is of the inflow family."""
+    from merge_marl.sim.scenario import ScenarioError, get_scenario, is_inflow
+
+    try:
+        return is_inflow(get_scenario(name))
+    except ScenarioError:
+        return False
 
 
 def _num(x: Any) -> float | None:
@@ -119,6 +144,8 @@ def table_iii_reading(rows: Sequence[Mapping[str, Any]], policies: Sequence[str]
     and ``mean_jerk_mv_max``, the max over episodes of ``mean_jerk_mv``."""
     out = []
     for sc in scenarios:
+        if is_traffic_scenario(sc):  # the paper's table is about its own scenarios
+            continue
         for p in policies:
             mine = [r for r in rows if r["policy"] == p and r["scenario"] == sc]
             values = episode_values(mine)
@@ -200,10 +227,12 @@ def render_markdown(doc: Mapping[str, Any], columns: Sequence[Column] = TABLE_II
              "Cells: mean [95% bootstrap CI] over the completed episodes; best mean per column "
              "in **bold** (jerks are the MVs', terminal speed is the rearmost MV's).", ""]
     arrows = {"lower": "↓", "higher": "↑"}
-    header = "| Policy | " + " | ".join(f"{c.label} {arrows[c.better]}" for c in columns) + \
-        " | Episodes | Errors |"
-    rule = "|---|" + "---|" * (len(columns) + 2)
+    table_columns = columns
     for sc in cfg["scenarios"]:
+        columns = TRAFFIC_COLUMNS if is_traffic_scenario(sc) else table_columns
+        header = "| Policy | " + " | ".join(f"{c.label} {arrows[c.better]}" for c in columns) \
+            + " | Episodes | Errors |"
+        rule = "|---|" + "---|" * (len(columns) + 2)
         entries = [e for e in doc["rows"] if e["scenario"] == sc]
         lines += [f"## {sc}", "", header, rule]
         best = {c.name: _best(entries, c) for c in columns}
@@ -350,5 +379,6 @@ def write_outputs(rows: Sequence[Mapping[str, Any]], out_dir: str | Path,
     return {"doc": doc, "markdown": md, "paths": paths, "figure_failures": failures}
 
 
-__all__ = ["BENCHMARK_ID", "TABLE_III", "TIMING_COLUMNS", "Column", "build_json", "render_markdown",
+__all__ = ["BENCHMARK_ID", "TABLE_III", "TIMING_COLUMNS", "TRAFFIC_COLUMNS", "Column",
+           "build_json", "render_markdown",
            "summarize_rows", "write_outputs"]

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from merge_marl import games
+from merge_marl.eval.traffic import TRAFFIC_METRIC_INFO
 from merge_marl.eval.trajectory import Trajectory
 from merge_marl.sim import road
 
@@ -442,7 +443,21 @@ METRIC_INFO: dict[str, dict[str, Any]] = {
     "decision_ms_p95": {"unit": "ms", "better": "lower",
                         "description": "95th percentile wall time of the AV policy's act()"},
     "steps": {"unit": "steps", "better": None, "description": "env steps in the episode"},
+    # inflow episodes (merge_marl.eval.traffic_episode): the traffic metrics and per-AV outcomes
+    **TRAFFIC_METRIC_INFO,
+    "all_avs_merged": {"unit": "bool", "better": "higher",
+                       "description": "every AV that reached the convergence area merged"},
+    "av_merge_rate": {"unit": "fraction", "better": "higher",
+                      "description": "fraction of the AVs that reached the convergence area "
+                                     "which merged"},
+    "forced_stops": {"unit": "count", "better": "lower",
+                     "description": "ramp vehicles stopped by the end of the convergence area"},
+    "n_av": {"unit": "count", "better": None, "description": "AVs in the episode"},
 }
+
+#: The metrics only an inflow episode has (merge_marl.eval.traffic_episode.traffic_metrics).
+INFLOW_ONLY_METRICS = (*TRAFFIC_METRIC_INFO, "all_avs_merged", "av_merge_rate", "forced_stops",
+                       "n_av")
 
 #: Metrics that are wall-clock timings (excluded from reproducibility comparisons).
 TIMING_METRICS = ("decision_ms_median", "decision_ms_p95")

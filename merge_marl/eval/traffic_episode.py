@@ -34,7 +34,7 @@ import numpy as np
 from merge_marl.envs.drivers import agent_kind, av_factory, hv_factory, mv_factory
 from merge_marl.envs.parallel import parallel_env
 from merge_marl.eval import metrics, traffic
-from merge_marl.eval.trajectory import Trajectory, encode_decision, step_times
+from merge_marl.eval.trajectory import Episode, Trajectory, encode_decision, step_times
 from merge_marl.registry import Policy
 
 NAN = float("nan")
@@ -56,8 +56,6 @@ def run_traffic_episode(scenario: Any, av_policy: str | Policy | type, seed: int
     :func:`traffic_metrics`). ``av_policy``: a registered name or a class (one instance per
     AV, built with ``av_kwargs``); ``overrides`` go to the env (scenario fields, ``max_cycles``,
     ``render_mode``); ``on_step(env)`` is called after the reset and after every step."""
-    from merge_marl.eval.episode import Episode
-
     av_kwargs = dict(av_kwargs or {})
     if av_kwargs:
         if not isinstance(av_policy, str | type):

@@ -403,6 +403,16 @@ class Trajectory:
         return cls(**meta, **arrays)
 
 
+@dataclass
+class Episode:
+    """A finished episode: its :class:`Trajectory` and its metrics (Table II:
+    :func:`merge_marl.eval.metrics.compute`; inflow:
+    :func:`merge_marl.eval.traffic_episode.traffic_metrics`)."""
+
+    trajectory: Trajectory
+    metrics: dict[str, Any]
+
+
 class Recorder:
     """Fills a :class:`Trajectory` from a running env's :class:`~merge_marl.sim.world.World` (a
     batch of one: the PettingZoo env's).

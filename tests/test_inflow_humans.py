@@ -1,0 +1,99 @@
+"""Acceptance of the inflow family with human ramp drivers only (``av_share = 0``): no
+collision over 200 fresh seeds, and every human ramp driver merges or waits at the end of the
+convergence area, never standing still while a gap its own critical-gap rule accepts passes by.
+
+Fresh seeds: the human ramp driver's after-merge behaviour and the MVs' ``ease_off_gap`` in this
+family were developed on seeds 0-39 of this scenario; these tests run 9000-9199."""
+
+from __future__ import annotations
+
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+from merge_marl.eval.traffic_episode import run_traffic_episode
+from merge_marl.sim import road
+from merge_marl.sim.gap_acceptance import CriticalGap, accepts_gap
+from merge_marl.sim.human import REACTION_DELAY
+from merge_marl.sim.scenario import get_scenario
+
+FRESH = range(9000, 9200)
+HUMANS = {"family": "inflow", "name": "inflow-0", "main_flow": 760.0, "ramp_flow": 240.0,
+          "av_share": 0.0}
+#: A gap counts as accepted for the check when it passes the rule with 2% to spare (the driver
+#: sees float32 observations; a gap exactly at its threshold may round either way).
+MARGIN = 0.98
+
+
+def missed_gaps(traj, inst) -> list[tuple[str, int]]:
+    """``(agent, row)`` where a human ramp driver in the convergence area, not yet moving over,
+    perceived (``REACTION_DELAY`` earlier) a gap its rule accepts with the margin, and did not
+    start its lateral move in the next step."""
+    delay = round(REACTION_DELAY / road.TS)
+    out = []
+    humans = np.flatnonzero(~inst.arrivals.ramp_is_av)
+    for k_hv, j in enumerate(humans):
+        agent = f"hv_{k_hv}"
+        col = traj.index(agent)
+        crit = CriticalGap(inst.critical_lead[j] / MARGIN, inst.critical_lag[j] / MARGIN)
+        rows = np.flatnonzero(np.isfinite(traj.s[:, col]))
+        first = rows[0]
+        for k in rows[:-1]:
+            p = max(k - delay, first)  # the row it perceives at row k
+            s, v = traj.s[p, col], traj.v[p, col]
+            if s < 0.0 or traj.in_main[p, col] or traj.lateral[k, col] > 0.0:
+                continue
+            main = traj.in_main[p] & np.isfinite(traj.s[p])
+            ahead = main & (traj.s[p] >= s)
+            behind = main & (traj.s[p] < s)
+            lead = (traj.s[p][ahead].min(), traj.v[p][ahead][np.argmin(traj.s[p][ahead])]) \
+                if ahead.any() else (np.nan, np.nan)
+            lag = (traj.s[p][behind].max(), traj.v[p][behind][np.argmax(traj.s[p][behind])]) \
+                if behind.any() else (np.nan, np.nan)
+            if accepts_gap(s, v, *lead, *lag, crit) and not traj.lateral[k + 1, col] > 0.0:
+                out.append((agent, int(k)))
+    return out
+
+
+def _episode(seed: int) -> dict:
+    sc = get_scenario(HUMANS)
+    ep = run_traffic_episode(sc, "egt", seed)  # no AV in this scenario: the policy never acts
+    tr = ep.trajectory
+    inst = sc.sample(np.random.default_rng(seed))
+    ramp = tr.ramp_columns
+    reached = np.any(np.nan_to_num(tr.s[:, ramp], nan=-np.inf) >= 0.0, axis=0)
+    merged = np.any(tr.in_main[:, ramp], axis=0)
+    end = tr.s[-1, ramp]
+    waiting = np.isfinite(end) & ~tr.in_main[-1, ramp] & (end >= 0.0)
+    return {"seed": seed, "collision": ep.metrics["collision"],
+            "forced_stops": ep.metrics["forced_stops"], "n_av": ep.metrics["n_av"],
+            "missed": missed_gaps(tr, inst),
+            "unaccounted": int(np.count_nonzero(reached & ~merged & ~waiting)),
+            "humans": int(ramp.sum())}
+
+
+def test_humans_only_no_collision_and_no_missed_gap_over_200_fresh_seeds():
+    ctx = multiprocessing.get_context("fork")
+    with ProcessPoolExecutor(max_workers=2, mp_context=ctx) as pool:
+        results = list(pool.map(_episode, FRESH))
+    assert all(r["n_av"] == 0 and r["humans"] == 8 for r in results)
+    collided = [r["seed"] for r in results if r["collision"]]
+    assert collided == []
+    assert [r["seed"] for r in results if r["forced_stops"]] == []  # none hit the lane end
+    assert [(r["seed"], r["unaccounted"]) for r in results if r["unaccounted"]] == []
+    missed = [(r["seed"], m) for r in results for m in r["missed"]]
+    assert missed == []
+
+
+def test_the_missed_gap_check_can_fail():
+    """The check finds a driver that ignores its rule: a trajectory in which hv_0 stays put
+    while the road beside it is empty."""
+    sc = get_scenario(HUMANS)
+    seed = FRESH[0]
+    tr = run_traffic_episode(sc, "egt", seed).trajectory
+    inst = sc.sample(np.random.default_rng(seed))
+    col = tr.index("hv_0")
+    tr.lateral[:, col] = np.where(np.isfinite(tr.lateral[:, col]), 0.0, np.nan)  # never moves
+    tr.in_main[:, col] = False
+    assert missed_gaps(tr, inst)
