@@ -194,3 +194,90 @@ def episode_figure(traj: Trajectory, path: str | os.PathLike, dpi: int = 110) ->
     with atomic_path(path, keep_suffix=True) as tmp:
         fig.savefig(tmp, format="png")
     return path
+
+
+#: Fraction of the time span one dash (and one gap) of a ramp vehicle's line takes.
+_DASH_FRACTION = 1.0 / 120.0
+
+
+def space_time_diagram(traj: Trajectory, path: str | os.PathLike | None = None, ax=None):
+    """The space-time diagram of an episode (traffic form or Table II): ``s`` (m) over ``t``
+    (s), one line per vehicle over its lifetime (rows where it is absent, NaN in the traffic
+    form, break nothing: only segments between two present rows are drawn), coloured by speed
+    (m/s, ``viridis``, with a colour bar). A ramp vehicle's line is dashed until it merges
+    (:attr:`Trajectory.in_main`): the dashes are drawn segments, a dash and a gap each
+    ``1/120`` of the time span, so that the colour by speed stays continuous. Horizontal lines
+    mark the merge point (``s = 0``) and the end of the convergence area
+    (``traj.conv_length``). AVs' lines are thicker; ramp vehicles are drawn above the MVs.
+
+    Each vehicle with at least one drawn segment is one ``LineCollection`` in the axes
+    (``collection.get_label()`` its agent id). Draws into ``ax`` when given, else into a new
+    Figure on an Agg canvas (no window ever opens); saves the figure to ``path`` (format from
+    its suffix, PNG without one) atomically when given. Returns the Figure."""
+    from matplotlib import colormaps
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import Normalize
+    from matplotlib.lines import Line2D
+
+    if ax is None:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(10, 6), dpi=110, layout="constrained")
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+    else:
+        fig = ax.figure
+    t = np.asarray(traj.t, dtype=float)
+    s = np.asarray(traj.s, dtype=float)
+    v = np.asarray(traj.v, dtype=float)
+    present = np.isfinite(s)
+    v_max = float(np.nanmax(v)) if np.isfinite(v).any() else 1.0
+    norm = Normalize(0.0, max(v_max, 1e-6))
+    cmap = colormaps["viridis"]
+    span = float(t[-1] - t[0]) if len(t) > 1 else 1.0
+    dash = max(span * _DASH_FRACTION, 1e-9)
+    dash_on = (np.floor((t[:-1] - t[0]) / dash) % 2) == 0  # per segment k (rows k, k + 1)
+    ramp_cols = traj.ramp_columns
+    for i, agent in enumerate(traj.agents):
+        seg_ok = present[:-1, i] & present[1:, i]
+        if ramp_cols[i]:  # before the merge (segment starts off the main lane): dashes only
+            seg_ok &= traj.in_main[:-1, i] | dash_on
+        k = np.flatnonzero(seg_ok)
+        if k.size == 0:
+            continue
+        segments = np.stack([np.stack([t[k], s[k, i]], axis=1),
+                             np.stack([t[k + 1], s[k + 1, i]], axis=1)], axis=1)
+        av = agent.startswith("av_")
+        lc = LineCollection(segments, cmap=cmap, norm=norm, linewidths=2.4 if av else 1.4,
+                            label=agent, capstyle="butt", zorder=2.5 if ramp_cols[i] else 2)
+        lc.set_array(0.5 * (v[k, i] + v[k + 1, i]))
+        ax.add_collection(lc)
+    from matplotlib.cm import ScalarMappable
+
+    fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax, label="speed v (m/s)")
+    ax.axhline(0.0, color="grey", lw=0.9, ls="--")
+    ax.axhline(traj.conv_length, color="grey", lw=0.9, ls="-.")
+    if present.any():
+        lo, hi = float(np.nanmin(s)), float(np.nanmax(s))
+        pad = 0.03 * max(hi - lo, 1.0)
+        ax.set_ylim(min(lo, 0.0) - pad, max(hi, traj.conv_length) + pad)
+    ax.set_xlim(t[0], t[-1] if len(t) > 1 else t[0] + 1.0)
+    handles = [Line2D([], [], color="grey", lw=0.9, ls="--", label="merge point (s = 0)"),
+               Line2D([], [], color="grey", lw=0.9, ls="-.",
+                      label=f"end of convergence area (s = {traj.conv_length:g} m)"),
+               Line2D([], [], color="0.3", lw=1.4, ls=(0, (2, 2)),
+                      label="ramp vehicle before its merge"),
+               Line2D([], [], color="0.3", lw=2.4, label="AV (thick line)")]
+    ax.legend(handles=handles, loc="upper left", fontsize="small")
+    n = int(present.any(axis=0).sum())
+    seed = "" if traj.seed is None else f", seed {traj.seed}"
+    ax.set(xlabel="t (s)", ylabel="s (m)",
+           title=f"{traj.scenario or 'episode'}{seed}: space-time diagram ({n} vehicles, "
+                 f"AV {traj.av_policy or '?'})")
+    ax.grid(alpha=0.3)
+    if path is not None:
+        path = Path(path)
+        with atomic_path(path, keep_suffix=True) as tmp:
+            fig.savefig(tmp, format=path.suffix.lstrip(".").lower() or "png")
+    return fig
