@@ -6,6 +6,7 @@ v, a or y).
     python benchmarks/soak.py --episodes 10000 --policies egt ne-mpc se-mpc pgame \
         --checkpoint results/soak                     # resumable: rerun the same command
     python benchmarks/soak.py --episodes 20 --policies egt constant-speed --json soak.json
+    python benchmarks/soak.py --episodes 500 --scenario inflow-25 --checkpoint results/soak_in
 
 Seeds ``--first-seed`` .. + N - 1 (every policy sees the same layouts). Runs on the sweep
 runner (processes, or Dask with ``--scheduler``); with ``--checkpoint`` every finished episode
@@ -27,6 +28,7 @@ import numpy as np
 from merge_marl.eval.episode import run_episode
 from merge_marl.eval.runner import Task, default_workers, make_tasks, run_sweep
 from merge_marl.registry import make_policy
+from merge_marl.sim.scenario import get_scenario, is_inflow
 
 
 def _solves(policy: Any) -> int:
@@ -40,10 +42,14 @@ def _solves(policy: Any) -> int:
 
 def soak_task(task: Task) -> dict[str, Any]:
     """One episode's soak row: ``error``, ``nonfinite`` (count of non-finite recorded state
-    values), ``solver_failures``, ``solves``, ``collision``, ``merge_failed``, ``merged``,
-    ``n_mv``."""
+    values; in an inflow episode, of those of vehicles on the road), ``solver_failures``,
+    ``solves``, ``collision``, ``merge_failed`` (inflow: a forced stop at the lane end),
+    ``merged`` (inflow: every AV that reached the convergence area merged), ``n_mv``."""
     row: dict[str, Any] = {"policy": task.policy, "scenario": task.scenario, "seed": task.seed}
     try:
+        if is_inflow(get_scenario(task.scenario)):
+            row.update(_inflow_row(task))
+            return row
         policy = make_policy(task.policy)
         ep = run_episode(task.scenario, policy, task.seed, mv_policy=task.mv_policy,
                          **dict(task.overrides or {}))
@@ -57,6 +63,24 @@ def soak_task(task: Task) -> dict[str, Any]:
     except Exception as exc:
         row["error"] = f"{type(exc).__name__}: {exc}"
     return row
+
+
+def _inflow_row(task: Task) -> dict[str, Any]:
+    """An inflow episode: every AV its own instance of the policy (solves are not counted per
+    instance: ``solves`` is the number of AV decisions recorded, the rows where an AV acted)."""
+    ep = run_episode(task.scenario, task.policy, task.seed, mv_policy=task.mv_policy,
+                     **dict(task.overrides or {}))
+    tr, m = ep.trajectory, ep.metrics
+    on = tr.present
+    nonfinite = sum(np.count_nonzero(~np.isfinite(x[on])) for x in (tr.s, tr.v, tr.a,
+                                                                       tr.lateral))
+    nonfinite += int(np.count_nonzero(~np.isfinite(tr.t)))
+    all_merged = m["all_avs_merged"]
+    return {"solves": int(np.count_nonzero(np.isfinite(tr.decision_ms))),
+            "nonfinite": int(nonfinite), "solver_failures": int(m["solver_failures"]),
+            "collision": bool(m["collision"]), "merge_failed": m["forced_stops"] > 0,
+            "merged": bool(all_merged) if all_merged == all_merged else True,
+            "n_mv": len(tr.mv_agents), "error": ""}
 
 
 def summarize(rows: Sequence[dict[str, Any]], policies: Sequence[str]) -> list[dict[str, Any]]:
@@ -102,6 +126,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--policies", nargs="+", default=None,
                     help="AV policies (default: every registered AV policy)")
     ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--scenario", default="random",
+                    help="scenario of every episode (default: the random family; an inflow "
+                         "preset counts a forced stop as a merge failure)")
     ap.add_argument("--workers", type=int, default=default_workers())
     ap.add_argument("--checkpoint", default=None,
                     help="directory of per-episode results; a rerun resumes from it")
@@ -110,14 +137,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.episodes < 1:
         ap.error("--episodes must be >= 1")
     policies = args.policies or default_av_policies()
-    tasks = make_tasks(policies, ["random"],
+    tasks = make_tasks(policies, [args.scenario],
                        range(args.first_seed, args.first_seed + args.episodes))
     t0 = time.perf_counter()
     res = run_sweep(tasks, workers=args.workers, task_fn=soak_task,
                     checkpoint_dir=args.checkpoint)
     wall = time.perf_counter() - t0
     report = summarize(res.rows, policies)
-    print(f"soak: {args.episodes} random-family episodes x {len(policies)} policies, "
+    print(f"soak: {args.episodes} {args.scenario} episodes x {len(policies)} policies, "
           f"{args.workers} worker(s), {wall:.1f} s wall")
     print(format_report(report))
     if args.json:

@@ -41,8 +41,10 @@ def test_lead_side_either_side_of_the_threshold():
     assert _lead(65.01)          # gap 10.01 m = 1.001 s
     assert _lead(65.0)           # exactly 1.0 s: accepted (>=)
     assert not _lead(64.99)      # gap 9.99 m = 0.999 s
-    # the lead's speed plays no part (the time gap is the ramp vehicle's own)
-    assert accepts_gap(50.0, 10.0, 65.01, 0.0, FAR_LAG, math.nan, CRIT)
+    # the lead's speed is not in the time gap (the ramp vehicle's own), only in the safety
+    # criterion: a *stopped* lead 10 m ahead at 10 m/s needs 10^2 <= 2 * 4 * (10 - 10 * 0.8)
+    assert not accepts_gap(50.0, 10.0, 65.01, 0.0, FAR_LAG, math.nan, CRIT)
+    assert accepts_gap(50.0, 10.0, 65.01, 9.0, FAR_LAG, math.nan, CRIT)  # 1 <= 8 * 9.2
 
 
 def test_lag_side_either_side_of_the_threshold():
@@ -77,9 +79,10 @@ def test_stopped_ramp_vehicle_at_the_end_needs_the_space_gap():
     # 2 m space gap binds: the lead's centre must be at >= 95 + 5 + 2 = 102 m
     assert not accepts_gap(95.0, 0.0, 101.9, 0.0, FAR_LAG, math.nan, CRIT)  # 1.9 m
     assert accepts_gap(95.0, 0.0, 102.1, 0.0, FAR_LAG, math.nan, CRIT)      # 2.1 m = 21 s
-    # a stopped lag: 2.1 m behind is accepted (21 s >= 1.5 s), 1.9 m is not
-    assert accepts_gap(95.0, 0.0, math.inf, math.nan, 87.9, 0.0, CRIT)
-    assert not accepts_gap(95.0, 0.0, math.inf, math.nan, 88.1, 0.0, CRIT)
+    # a stopped lag: 0.6 m behind is accepted (6 s >= 1.5 s), 0.4 m is not (MIN_LAG_SPACE_GAP)
+    assert ga.MIN_LAG_SPACE_GAP == 0.5
+    assert accepts_gap(95.0, 0.0, math.inf, math.nan, 89.4, 0.0, CRIT)
+    assert not accepts_gap(95.0, 0.0, math.inf, math.nan, 89.6, 0.0, CRIT)
     # a crawling lag: 2.1 m at 1 m/s = 2.1 s passes, at 2 m/s = 1.05 s does not
     assert accepts_gap(95.0, 0.0, math.inf, math.nan, 87.9, 1.0, CRIT)
     assert not accepts_gap(95.0, 0.0, math.inf, math.nan, 87.9, 2.0, CRIT)
@@ -192,3 +195,17 @@ def test_lane_end_gap():
     assert ga.lane_end_gap(90.0) == 10.0 and type(ga.lane_end_gap(90.0)) is float
     np.testing.assert_allclose(ga.lane_end_gap(np.array([0.0, 98.0]), conv_length=80.0),
                                [80.0, -18.0])
+
+
+def test_mobil_safety_criterion_by_hand():
+    """c^2 <= 2 b_safe (gap - 0.8 c): a lead stopped 30 m ahead of a ramp driver at 10 m/s
+    needs 100 <= 8 * (30 - 8) = 176: accepted; 20 m: 100 > 8 * 12 = 96: not. A lag closing at
+    4 m/s (12 vs 8 m/s) from 12 m: 16 <= 8 * (12 - 3.2) = 70.4 (the 1.5 s time gap fails
+    first at 12 m / 12 m/s = 1 s; from 20 m both pass)."""
+    big = CriticalGap(0.1, 0.1)
+    assert accepts_gap(50.0, 10.0, 85.0, 0.0, FAR_LAG, math.nan, big)      # gap 30 m
+    assert not accepts_gap(50.0, 10.0, 75.0, 0.0, FAR_LAG, math.nan, big)  # gap 20 m
+    assert ga.B_SAFE == 4.0 and ga.SAFETY_REACTION_S == 0.8
+    # lag: v = 8, lag at 12 m/s; gap 2 m: 16 > 8 * max(2 - 3.2, 0) = 0 -> not accepted
+    assert not accepts_gap(50.0, 8.0, math.nan, math.nan, 43.0, 12.0, big)
+    assert accepts_gap(50.0, 8.0, math.nan, math.nan, 33.0, 12.0, big)     # gap 12 m

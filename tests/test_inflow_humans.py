@@ -3,7 +3,7 @@ collision over 200 fresh seeds, and every human ramp driver merges or waits at t
 convergence area, never standing still while a gap its own critical-gap rule accepts passes by.
 
 Fresh seeds: the human ramp driver's after-merge behaviour and the MVs' ``ease_off_gap`` in this
-family were developed on seeds 0-39 of this scenario; these tests run 9000-9199."""
+family were developed on seeds 0-199 of this scenario (and 9000-9199 were run once, before the last fixes); these tests run 9200-9399."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from merge_marl.sim.gap_acceptance import CriticalGap, accepts_gap
 from merge_marl.sim.human import REACTION_DELAY
 from merge_marl.sim.scenario import get_scenario
 
-FRESH = range(9000, 9200)
+FRESH = range(9200, 9400)
 HUMANS = {"family": "inflow", "name": "inflow-0", "main_flow": 760.0, "ramp_flow": 240.0,
           "av_share": 0.0}
 #: A gap counts as accepted for the check when it passes the rule with 2% to spare (the driver
@@ -38,6 +38,8 @@ def missed_gaps(traj, inst) -> list[tuple[str, int]]:
         col = traj.index(agent)
         crit = CriticalGap(inst.critical_lead[j] / MARGIN, inst.critical_lag[j] / MARGIN)
         rows = np.flatnonzero(np.isfinite(traj.s[:, col]))
+        if rows.size == 0:  # the episode ended before it arrived
+            continue
         first = rows[0]
         for k in rows[:-1]:
             p = max(k - delay, first)  # the row it perceives at row k

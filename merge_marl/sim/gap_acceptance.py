@@ -15,14 +15,24 @@ main-lane positions are comparable, so the gaps are bumper to bumper, ``lead_s -
 follow across it after the merge, and must also leave a minimum *space* gap:
 
 * lead side: ``lead_gap / max(v, V_MIN) >= lead_s`` and ``lead_gap >= MIN_SPACE_GAP``;
-* lag side: ``lag_gap / max(lag_v, V_MIN) >= lag_s`` and ``lag_gap >= MIN_SPACE_GAP``;
+* lag side: ``lag_gap / max(lag_v, V_MIN) >= lag_s`` and ``lag_gap >= MIN_LAG_SPACE_GAP``;
 
-with ``lead_s``, ``lag_s`` (s) the driver's :class:`CriticalGap`. ``MIN_SPACE_GAP`` is the IDM
+with ``lead_s``, ``lag_s`` (s) the driver's :class:`CriticalGap`; and on each side MOBIL's
+safety criterion in kinematic form, the follower across the gap can cancel its closing speed
+``c`` within it braking at most ``B_SAFE`` = 4 m/s^2 after ``SAFETY_REACTION_S`` = 0.8 s:
+``c^2 <= 2 B_SAFE max(gap - c * 0.8 s, 0)``, ``c = max(v - lead_v, 0)`` on the lead side and
+``max(lag_v - v, 0)`` on the lag side (second release: without it a driver at 9.3 m/s accepted
+an 11 m lead gap behind a *stopped* vehicle and, braking only after its reaction time,
+rear-ended it). ``MIN_SPACE_GAP`` is the IDM
 jam distance ``s0`` = 2 m (section 6), the space a driver keeps to a stopped leader; the speeds
 are floored at ``V_MIN`` = 0.1 m/s so that a stopped vehicle has a large but finite time gap.
 Together they make a stopped (or crawling) ramp vehicle at the end of the convergence area
 accept the gap behind a stopped main-road vehicle only if at least 2 m of road separate them;
-the time gap then binds again as soon as the neighbour behind moves. Both comparisons are
+the time gap then binds again as soon as the neighbour behind moves. The lag side's space
+minimum is ``MIN_LAG_SPACE_GAP`` = 0.5 m (second release): an MV that stopped behind a waiting
+ramp vehicle to let it in stops up to about 1 m inside its s0 (reaction delay), and with 2 m
+both waited for each other for good (a deadlock found in inflow traffic, seed 4 of the
+human-only development seeds). Both comparisons are
 ``>=``: a gap exactly at the threshold is accepted.
 
 **Critical gaps** (:func:`sample_critical_gaps`) are drawn once per driver and held for its
@@ -93,6 +103,19 @@ CLIP_S: tuple[float, float] = (0.5, 3.0)
 #: Minimum bumper gap (m) on either side: the IDM jam distance s0 (``IDMParams.s0``, section 6;
 #: written out here because merge_marl.sim.idm loads Numba).
 MIN_SPACE_GAP: float = 2.0
+#: Smallest lag-side bumper gap (m): a lag vehicle that stopped to let the driver in may have
+#: come to rest closer than its own s0 (it acts on what it saw 0.5 s earlier; the MV model
+#: overshoots by up to about 1 m), and pulling in ahead of a *stopped* vehicle needs no more
+#: than clearance; the time-gap test still binds as soon as it moves.
+MIN_LAG_SPACE_GAP: float = 0.5
+#: The safe braking (m/s^2) of MOBIL's safety criterion (Kesting, Treiber & Helbing, "General
+#: lane-changing model MOBIL for car-following models", Transportation Research Record 1999,
+#: 2007: b_safe = 4 m/s^2): neither the driver behind a closing gap nor the merging driver
+#: itself may need to brake harder than this to stop closing it.
+B_SAFE: float = 4.0
+#: The time (s) before that braking starts, in the safety criterion: the human driver's reaction
+#: delay plus its response lag (merge_marl.sim.human: 0.5 + 0.3 s).
+SAFETY_REACTION_S: float = 0.8
 #: Speed floor (m/s) under the time gaps: a stopped vehicle's time gap is large, not infinite.
 V_MIN: float = 0.1
 
@@ -145,36 +168,44 @@ def sample_critical_gaps(n: int, rng: np.random.Generator | int | None = None, *
 def accepts_gap(s, v, lead_s, lead_v, lag_s, lag_v,
                 critical: CriticalGap | tuple[np.ndarray, np.ndarray],
                 length: float = road.VEHICLE_LENGTH, *, min_gap: float = MIN_SPACE_GAP,
-                v_min: float = V_MIN):
+                min_lag_gap: float = MIN_LAG_SPACE_GAP, v_min: float = V_MIN,
+                b_safe: float = B_SAFE, reaction_s: float = SAFETY_REACTION_S):
     """Whether a ramp driver at ``s`` (m) doing ``v`` (m/s) accepts the main-lane gap between
     a lead vehicle at ``lead_s`` and a lag vehicle at ``lag_s`` (m, centres) doing ``lag_v``.
 
     Accepted iff both sides pass (module docstring): ``lead_gap >= lead_s * max(v, v_min)``
     and ``lag_gap >= lag_s * max(lag_v, v_min)`` (the time-gap tests, written as products so a
-    zero speed needs no division), and each bumper gap ``>= min_gap`` (m). ``lead_gap = lead_s
+    zero speed needs no division), and the bumper gaps ``>= min_gap`` (m, lead side) and
+    ``>= min_lag_gap`` (m, lag side), and the closing speeds pass MOBIL's safety criterion with
+    ``b_safe`` (m/s^2) after ``reaction_s`` (s) (module docstring). ``lead_gap = lead_s
     - s - length``, ``lag_gap = s - lag_s - length``. A side with no vehicle (``lead_s`` NaN or
     ``+inf``, ``lag_s`` NaN or ``-inf``) passes. A present lag vehicle whose speed is NaN, or a
-    NaN own speed with a lead present, fails (conservative). ``lead_v`` is not used: the lead
-    side's time gap is the ramp vehicle's own, since it is the one that follows across that gap
-    after the merge; the argument keeps the call symmetric.
+    NaN own speed with a lead present, fails (conservative). The lead side's time gap is the
+    ramp vehicle's own, since it is the one that follows across that gap after the merge;
+    ``lead_v`` enters the safety criterion only (a NaN ``lead_v`` counts as no closing).
 
     ``critical``: a :class:`CriticalGap` (one threshold for all) or ``(lead, lag)`` arrays as
     from :func:`sample_critical_gaps`. Every argument broadcasts; scalars give a Python
     ``bool``, arrays a bool array of the broadcast shape."""
-    del lead_v  # see the docstring: the lead side's time gap uses the ramp vehicle's speed
     if isinstance(critical, CriticalGap):
         crit_lead, crit_lag = critical.lead_s, critical.lag_s
     else:
         crit_lead, crit_lag = (np.asarray(x, dtype=np.float64) for x in critical)
-    s, v, lead_s, lag_s, lag_v = (np.asarray(x, dtype=np.float64)
-                                  for x in (s, v, lead_s, lag_s, lag_v))
+    s, v, lead_s, lead_v, lag_s, lag_v = (np.asarray(x, dtype=np.float64)
+                                          for x in (s, v, lead_s, lead_v, lag_s, lag_v))
     no_lead = np.isnan(lead_s) | np.isposinf(lead_s)
     no_lag = np.isnan(lag_s) | np.isneginf(lag_s)
     with np.errstate(invalid="ignore"):  # inf - inf where a side is absent: masked below
         lead_gap = lead_s - s - length
         lag_gap = s - lag_s - length
-        lead_ok = (lead_gap >= min_gap) & (lead_gap >= crit_lead * np.maximum(v, v_min))
-        lag_ok = (lag_gap >= min_gap) & (lag_gap >= crit_lag * np.maximum(lag_v, v_min))
+        lead_close = np.nan_to_num(np.maximum(v - lead_v, 0.0), nan=0.0)
+        lag_close = np.maximum(lag_v - v, 0.0)
+        lead_room = np.maximum(lead_gap - lead_close * reaction_s, 0.0)
+        lag_room = np.maximum(lag_gap - lag_close * reaction_s, 0.0)
+        lead_ok = ((lead_gap >= min_gap) & (lead_gap >= crit_lead * np.maximum(v, v_min))
+                   & (lead_close * lead_close <= 2.0 * b_safe * lead_room))
+        lag_ok = ((lag_gap >= min_lag_gap) & (lag_gap >= crit_lag * np.maximum(lag_v, v_min))
+                  & (lag_close * lag_close <= 2.0 * b_safe * lag_room))
     out = (no_lead | lead_ok) & (no_lag | lag_ok)
     return bool(out) if out.ndim == 0 else out
 

@@ -46,7 +46,8 @@ DECISION_RULES: tuple[str, ...] = ("game", "gap")
 #: Scenario field -> keyword argument of the built-in ``idm`` driver.
 SCENARIO_KWARGS: dict[str, str] = {"reaction_delay": "reaction_delay", "mv_rule": "rule",
                                    "response_lag": "response_lag",
-                                   "mv_ease_off_gap": "ease_off_gap"}
+                                   "mv_ease_off_gap": "ease_off_gap",
+                                   "mv_ease_off_decel": "ease_off_decel"}
 
 
 def check_reaction_delay(value: Any, name: str = "reaction_delay") -> float:

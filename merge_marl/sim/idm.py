@@ -70,9 +70,12 @@ class IDMParams:
     ``decision_hold`` (s; a Yield/Accelerate decision is held at least that long before it may
     change: hysteresis against chatter; None: the reaction time with a lagged response, none
     with the instant one) and ``ease_off_gap`` (m; a lagged yielding MV eases off instead of
-    following the projected ramp vehicle while that bumper gap is below it: 0, the first
-    release's, behind or overlapping only; the inflow family uses the jam distance s0 = 2 m, for
-    ramp vehicles that enter level with an MV)."""
+    following the projected ramp vehicle while that bumper gap is below it and the vehicle is
+    still on the ramp, upstream of the merge point: 0, the first release's, behind or
+    overlapping only; the inflow family uses the jam distance s0 = 2 m, for ramp vehicles that
+    enter level with an MV) and ``ease_off_decel`` (m/s^2; the most the easing off brakes: inf,
+    the first release's, whose law brakes at -6 m/s^2 for a ramp vehicle driving level with the
+    MV in the convergence area; the inflow family uses IDM's comfortable b = 2)."""
 
     v0: float = 12.0
     a_max: float = 1.5
@@ -85,6 +88,7 @@ class IDMParams:
     emergency_decel: float = EMERGENCY_DECEL
     decision_hold: float | None = None
     ease_off_gap: float = 0.0
+    ease_off_decel: float = math.inf
 
     def __post_init__(self) -> None:
         check_reaction_delay(self.reaction_delay)
@@ -95,6 +99,9 @@ class IDMParams:
                 and 0.0 <= self.ease_off_gap <= 10.0):
             raise ValueError(f"ease_off_gap must be a gap in [0, 10] m, got "
                              f"{self.ease_off_gap!r}")
+        if not (isinstance(self.ease_off_decel, int | float) and self.ease_off_decel > 0):
+            raise ValueError(f"ease_off_decel must be a deceleration > 0 m/s^2 (inf: none), "
+                             f"got {self.ease_off_decel!r}")
         if not (math.isfinite(self.emergency_decel) and self.emergency_decel > 0):
             raise ValueError(f"emergency_decel must be a positive deceleration (m/s^2), got "
                              f"{self.emergency_decel!r}")
@@ -160,14 +167,15 @@ assert [MV_INDEX[f] for f in ("s", "v", "leader_present", "leader_s", "leader_v"
 # The parameter vector handed to the compiled kernels (constants travel as arguments: Numba's
 # disk cache would not notice a changed constant imported from another module):
 # s0, a_max, b, delta, v0, boost, min_gap, coolness, length, v_min, T_game, t_min, a_min, a_lim,
-# ease_off, ease_off_gap
+# ease_off, ease_off_gap, ease_off_decel
 
 
 @functools.lru_cache(maxsize=64)
 def param_vector(p: IDMParams) -> np.ndarray:
     return np.array([p.s0, p.a_max, p.b, float(p.delta), p.v0, p.boost_speed, MIN_GAP,
                      ACC_COOLNESS, road.VEHICLE_LENGTH, games.V_MIN, games.SAFE_HEADWAY,
-                     games.T_MIN, road.A_MIN, road.A_MAX, float(p.ease_off), p.ease_off_gap])
+                     games.T_MIN, road.A_MIN, road.A_MAX, float(p.ease_off), p.ease_off_gap,
+                     p.ease_off_decel])
 
 
 @njit(cache=True)
@@ -215,6 +223,7 @@ def reactive_idm(obs, headway, omega, prm, game, accel, reactive, yielding, last
     s0, a_max, b, delta, v0, boost = prm[0], prm[1], prm[2], int(prm[3]), prm[4], prm[5]
     min_gap, cool, length, v_min, T, t_min = prm[6], prm[7], prm[8], prm[9], prm[10], prm[11]
     a_min, a_lim, ease_off, ease_gap = prm[12], prm[13], prm[14] > 0.5, prm[15]
+    ease_decel = prm[16]
     for i in range(obs.shape[0]):
         for k in range(obs.shape[1]):
             o = obs[i, k]
@@ -255,17 +264,19 @@ def reactive_idm(obs, headway, omega, prm, game, accel, reactive, yielding, last
             if yields:
                 a_virtual = _idm(v, av_gap, v - av_v, True, hw, s0, a_max, b, delta, v0,
                                  min_gap)
-                if ease_off and av_gap < ease_gap:
+                if ease_off and (av_gap < 0.0 or (av_gap < ease_gap and av_s < 0.0)):
                     # the projected AV is not ahead of the MV's front bumper (behind it, or
-                    # level and overlapping; with ease_off_gap > 0, closer than that): no IDM
-                    # leader, whose gap would be negative or tiny (IDM then brakes fully: an MV
-                    # level with an AV 20 m up the ramp stopped dead; ACC's (1 - c) IDM share
-                    # alone brakes at -6 m/s^2 behind a ramp vehicle entering 0.5 m ahead);
+                    # level and overlapping; with ease_off_gap > 0, closer than that while it
+                    # is still on the ramp): no IDM leader, whose gap would be negative or tiny
+                    # (IDM then brakes fully: an MV level with an AV 20 m up the ramp stopped
+                    # dead; ACC's (1 - c) IDM share alone brakes at -6 m/s^2 behind a ramp
+                    # vehicle entering its ramp 0.5 m ahead; beside it in the convergence area
+                    # the vehicle is a real leader: a stopped one must be stopped behind);
                     # the MV eases off to reach the conflict point T after the AV (the paper's
                     # mean-acceleration law), never braking harder than IDM would
                     t_after = max(t_av + T, t_min)
                     law = 2.0 * (d_mv - vm * t_after) / (t_after * t_after)
-                    a_virtual = min(max(law, a_virtual), 0.0)
+                    a_virtual = max(min(max(law, a_virtual), 0.0), -ease_decel)
                 else:
                     a_virtual = _acc_blend(a_virtual, v, av_v, o[13], av_gap, a_max, b,
                                            min_gap, cool)

@@ -315,14 +315,18 @@ def arrival_count(flow: float, duration: float) -> int:
 
 
 def _arrival_times(flow: float, duration: float, rng: np.random.Generator) -> np.ndarray:
-    return np.sort(rng.uniform(0.0, duration, arrival_count(flow, duration)))
+    # within [0, duration - Ts]: an arrival enters at the first step boundary at or after its
+    # time, so every one is on the road for at least the episode's last step
+    last = max(duration - road.TS, 0.0)
+    return np.sort(rng.uniform(0.0, last, arrival_count(flow, duration)))
 
 
 def sample_arrivals(demand: InflowDemand, rng: np.random.Generator) -> Arrivals:
     """The episode's arrivals, everything from ``rng`` (same seed, same arrays).
 
-    Each entry gets :func:`arrival_count` arrivals at sorted ``U(0, duration)`` times: a
-    Poisson process conditioned on its count (module docstring). An arrival whose entry is
+    Each entry gets :func:`arrival_count` arrivals at sorted ``U(0, duration - Ts)`` times: a
+    Poisson process conditioned on its count (module docstring), ending one step early so that
+    every arrival is on the road for at least the last step. An arrival whose entry is
     occupied enters behind the last vehicle (:func:`insertion`). The AVs are the first
     :func:`av_count` ramp arrivals of a random permutation drawn last: for one seed, every AV
     share sees the same arrivals and headways, and a larger share's AVs include a smaller

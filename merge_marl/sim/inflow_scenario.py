@@ -30,14 +30,21 @@ from merge_marl.sim.human import omega_from_headway
 class InflowScenario(inflow.InflowDemand):
     """An inflow scenario: :class:`merge_marl.sim.inflow.InflowDemand`'s fields (``main_flow``,
     ``ramp_flow`` in veh/h, ``av_share``, ``duration_s``, the road extents in m, the headway
-    mix in s) plus ``name`` and the built-in drivers' ``reaction_delay`` (s), ``mv_rule`` and
-    ``response_lag`` (s). The convergence area is the road's 100 m."""
+    mix in s) plus ``name`` and the built-in drivers' ``reaction_delay`` (s), ``mv_rule``,
+    ``response_lag`` (s) and ``mv_ease_off_gap`` (m, :class:`merge_marl.sim.idm.IDMParams`'s
+    ``ease_off_gap``; default the IDM's jam distance s0 = 2 m: a ramp vehicle can enter its ramp
+    level with an MV, and the paper scenarios' 0 m made a yielding MV brake at -6 m/s^2 behind
+    one projected 0.5 m ahead) and ``mv_ease_off_decel`` (m/s^2, ``ease_off_decel``; default
+    IDM's comfortable b = 2: the paper's law brakes at -6 m/s^2 for a ramp vehicle driving
+    level with the MV in the convergence area, and the MVs behind rear-ended it). The
+    convergence area is the road's 100 m."""
 
     name: str = "inflow"
     reaction_delay: float = human.REACTION_DELAY
     mv_rule: str = human.DECISION_RULES[0]
     response_lag: float = human.RESPONSE_LAG
     mv_ease_off_gap: float = 2.0
+    mv_ease_off_decel: float = 2.0
 
     def validate(self) -> None:
         super().validate()
@@ -45,6 +52,10 @@ class InflowScenario(inflow.InflowDemand):
                 and 0 <= self.mv_ease_off_gap <= 10):
             raise ScenarioError(f"scenario field 'mv_ease_off_gap' must be in [0, 10] m, got "
                                 f"{self.mv_ease_off_gap!r}")
+        if not (isinstance(self.mv_ease_off_decel, int | float)
+                and self.mv_ease_off_decel > 0):
+            raise ScenarioError(f"scenario field 'mv_ease_off_decel' must be a deceleration "
+                                f"> 0 m/s^2, got {self.mv_ease_off_decel!r}")
         if not (isinstance(self.name, str) and self.name):
             raise ScenarioError(f"scenario field 'name' must be a non-empty string, got "
                                 f"{self.name!r}")
@@ -161,6 +172,10 @@ class InflowInstance:
     @property
     def mv_ease_off_gap(self) -> float:
         return float(self.scenario.mv_ease_off_gap)
+
+    @property
+    def mv_ease_off_decel(self) -> float:
+        return float(self.scenario.mv_ease_off_decel)
 
 
 def _preset(name: str, demand: inflow.InflowDemand) -> InflowScenario:

@@ -55,6 +55,7 @@ class ScenarioInstance:
     response_lag: float = human.RESPONSE_LAG
     n_av: int = 1
     mv_ease_off_gap: float = 0.0
+    mv_ease_off_decel: float = math.inf
 
     @property
     def n_mv(self) -> int:
@@ -93,6 +94,9 @@ def _validate_common(sc: Scenario | RandomScenario) -> None:
            and 0 <= sc.n_av <= MAX_AV, "n_av", sc.n_av, f"must be an integer in [0, {MAX_AV}]")
     _check(_finite(sc.mv_ease_off_gap) and 0 <= sc.mv_ease_off_gap <= 10, "mv_ease_off_gap",
            sc.mv_ease_off_gap, "must be in [0, 10] m")
+    _check(isinstance(sc.mv_ease_off_decel, int | float) and not isinstance(
+        sc.mv_ease_off_decel, bool) and sc.mv_ease_off_decel > 0, "mv_ease_off_decel",
+        sc.mv_ease_off_decel, "must be a deceleration > 0 m/s^2 (inf: none)")
     lo, hi = sc.headway_clip
     _check(_finite(lo) and _finite(hi) and 0.1 <= lo <= hi <= 10, "headway_clip",
            sc.headway_clip, "must be (lo, hi) with 0.1 <= lo <= hi <= 10 s")
@@ -111,7 +115,8 @@ class _CommonFields:
     and ``response_lag`` (s) (:mod:`merge_marl.sim.human`), and ``n_av``, the AVs on the ramp
     (0 to :data:`MAX_AV`; 1 in the paper): AV ``k > 0`` starts :data:`AV_SPACING` m behind AV
     ``k - 1`` on the ramp at the same speed; ``mv_ease_off_gap`` (m, the MVs'
-    :class:`merge_marl.sim.idm.IDMParams` ``ease_off_gap``; 0 in the paper's scenarios)."""
+    :class:`merge_marl.sim.idm.IDMParams` ``ease_off_gap``; 0 in the paper's scenarios) and
+    ``mv_ease_off_decel`` (m/s^2, ``ease_off_decel``; inf in the paper's scenarios)."""
 
     duration_s: float = 30.0
     conv_length: float = road.CONV_LENGTH
@@ -121,6 +126,7 @@ class _CommonFields:
     response_lag: float = human.RESPONSE_LAG
     n_av: int = 1
     mv_ease_off_gap: float = 0.0
+    mv_ease_off_decel: float = math.inf
 
 
 #: Per-MV fields that accept one number for every MV.
@@ -208,7 +214,7 @@ class Scenario(_CommonFields):
                                 float(self.conv_length), float(self.duration_s),
                                 float(self.reaction_delay), self.mv_rule,
                                 float(self.response_lag), self.n_av,
-                                float(self.mv_ease_off_gap))
+                                float(self.mv_ease_off_gap), float(self.mv_ease_off_decel))
 
 
 @dataclass(frozen=True)
@@ -272,7 +278,7 @@ class RandomScenario(_CommonFields):
                                 float(self.conv_length), float(self.duration_s),
                                 float(self.reaction_delay), self.mv_rule,
                                 float(self.response_lag), self.n_av,
-                                float(self.mv_ease_off_gap))
+                                float(self.mv_ease_off_gap), float(self.mv_ease_off_decel))
 
 
 AnyScenario = Scenario | RandomScenario
