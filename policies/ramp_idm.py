@@ -45,7 +45,15 @@ from merge_marl.sim.gap_acceptance import (
     sample_critical_gaps,
 )
 from merge_marl.sim.human import omega_from_headway
-from merge_marl.sim.idm import IDMParams, idm_acceleration, lag_step, param_vector, reactive_idm
+from merge_marl.sim.idm import (
+    IDMParams,
+    acc_acceleration,
+    anticipate,
+    idm_acceleration,
+    lag_step,
+    param_vector,
+    reactive_idm,
+)
 from merge_marl.sim.observation import MV_OBS_DIM
 
 #: Lateral speed of the lane change (m/s): the road's human-like one, as EGT's.
@@ -73,13 +81,19 @@ class RampIDMPolicy:
                    "are met (per-driver, log-normal), waits at the end of the convergence area")
 
     def __init__(self, headway: float = 1.5, critical: CriticalGap | None = None,
-                 params: IDMParams | None = None) -> None:
+                 params: IDMParams | None = None, lane_change_acc: bool = False) -> None:
         """``headway``: IDM time headway (s); ``critical``: fixed critical gaps (None: drawn
-        per episode from the reset seed); ``params``: IDM, reaction delay and response lag."""
+        per episode from the reset seed); ``params``: IDM, reaction delay and response lag;
+        ``lane_change_acc``: during its lane change follow the main-lane vehicle ahead with
+        ACC (IDM blended with the constant-acceleration heuristic) instead of plain IDM, which
+        brakes at -6 m/s^2 right after accepting a short lead gap at a conservative headway
+        (the env's human ramp drivers in the inflow family; False in the AV slot of Table
+        II)."""
         if not (isinstance(headway, int | float) and math.isfinite(headway) and headway > 0):
             raise ValueError(f"headway must be a positive number of seconds, got {headway!r}")
         self.headway = float(headway)
         self.params = IDMParams() if params is None else params
+        self.lane_change_acc = bool(lane_change_acc)
         self.fixed_critical = critical
         self.critical = critical or CriticalGap()
         self._delay = DelayLine(self.params.delay_steps)
@@ -109,6 +123,12 @@ class RampIDMPolicy:
         self._since[:] = 0
         self.last_decision = {}
 
+    @staticmethod
+    def _lead_a(o: np.ndarray, lead_s: float) -> float:
+        """The observed acceleration (m/s^2) of the main-lane vehicle at ``lead_s``."""
+        u = unpack_av_obs(o)
+        return float(u.mv_a[int(np.argmin(np.abs(u.mv_s - lead_s)))])
+
     def _as_main_road_driver(self, o: np.ndarray) -> float:
         """The MV model's commanded acceleration (m/s^2) for this driver once merged, from its
         (delayed) AV-layout observation: its main-lane leader and follower from the slots, its
@@ -128,7 +148,12 @@ class RampIDMPolicy:
             mv[11:14] = u.ramp_vehicle
             mv[15] = 1.0  # it signals: it has not merged
         accel, reactive, yielding = self._mv_out
-        reactive_idm(mv.reshape(1, 1, -1), self._hw, self._omega, self._prm, True, accel,
+        seen = mv.reshape(1, 1, -1)
+        if self.params.anticipation:  # as the MV model's drivers (IDMParams.anticipation)
+            ahead = np.empty_like(seen)
+            anticipate(seen, self.params.reaction_delay, ahead)
+            seen = ahead
+        reactive_idm(seen, self._hw, self._omega, self._prm, True, accel,
                      reactive, yielding, self._last, self._since, self.params.hold_steps)
         return float(accel[0, 0])
 
@@ -142,14 +167,20 @@ class RampIDMPolicy:
             self._changing = bool(accepts_gap(s, v, lead_s, lead_v, lag_s, lag_v,
                                               self.critical))
         gaps = []  # (bumper gap, leader speed) of everything this driver follows
-        if not math.isnan(lead_s) and self._changing and not merged:
-            gaps.append((lead_s - s - road.VEHICLE_LENGTH, lead_v))
         if not merged:
             gaps.append((lane_end_gap(s, conv_end), 0.0))
             if o[6] > 0.5:  # the ramp vehicle ahead of it in the ramp lane
                 gaps.append((float(o[7]) - s - road.VEHICLE_LENGTH, float(o[8])))
+        if not math.isnan(lead_s) and self._changing and not merged and not self.lane_change_acc:
+            gaps.append((lead_s - s - road.VEHICLE_LENGTH, lead_v))
+        if not merged:
             cmd = min(idm_acceleration(v, g, v - lv, self.headway, self.params)
                       for g, lv in gaps)
+            if not math.isnan(lead_s) and self._changing and self.lane_change_acc:
+                # the gap it moves into, with ACC (a short accepted gap is opened gently)
+                cmd = min(cmd, acc_acceleration(v, lead_s - s - road.VEHICLE_LENGTH, lead_v,
+                                                self._lead_a(o, lead_s), self.headway,
+                                                self.params))
         else:
             cmd = self._as_main_road_driver(o)
         cmd = min(max(cmd, road.A_MIN), road.A_MAX)

@@ -2,8 +2,11 @@
 collision over 200 fresh seeds, and every human ramp driver merges or waits at the end of the
 convergence area, never standing still while a gap its own critical-gap rule accepts passes by.
 
-Fresh seeds: the human ramp driver's after-merge behaviour and the MVs' ``ease_off_gap`` in this
-family were developed on seeds 0-199 of this scenario (and 9000-9199 were run once, before the last fixes); these tests run 9200-9399."""
+Fresh seeds: the human drivers' inflow settings (the MVs' ``mv_ease_off_gap``,
+``mv_ease_off_decel`` and ``mv_anticipation``, the ramp driver's after-merge behaviour, its
+lane-change ACC and the gap rule's safety criterion and lag space gap) were developed on seeds
+0-199 and 9200-9399 of this scenario (9000-9199 were run once, before them); these tests run
+9400-9599, first run after the last change."""
 
 from __future__ import annotations
 
@@ -18,7 +21,7 @@ from merge_marl.sim.gap_acceptance import CriticalGap, accepts_gap
 from merge_marl.sim.human import REACTION_DELAY
 from merge_marl.sim.scenario import get_scenario
 
-FRESH = range(9200, 9400)
+FRESH = range(9400, 9600)
 HUMANS = {"family": "inflow", "name": "inflow-0", "main_flow": 760.0, "ramp_flow": 240.0,
           "av_share": 0.0}
 #: A gap counts as accepted for the check when it passes the rule with 2% to spare (the driver

@@ -66,8 +66,10 @@ def hv_factory(hv_policy: str | Callable[..., Policy]) -> Callable[..., Policy]:
     def new(headway: float, lead: float, lag: float, inst: Any) -> Policy:
         params = IDMParams(reaction_delay=inst.reaction_delay, response_lag=inst.response_lag,
                            ease_off_gap=inst.mv_ease_off_gap,
-                           ease_off_decel=inst.mv_ease_off_decel)
-        return factory(headway=headway, critical=CriticalGap(lead, lag), params=params)
+                           ease_off_decel=inst.mv_ease_off_decel,
+                           anticipation=inst.mv_anticipation)
+        return factory(headway=headway, critical=CriticalGap(lead, lag), params=params,
+                       lane_change_acc=True)
     return new
 
 

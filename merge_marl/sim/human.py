@@ -47,7 +47,8 @@ DECISION_RULES: tuple[str, ...] = ("game", "gap")
 SCENARIO_KWARGS: dict[str, str] = {"reaction_delay": "reaction_delay", "mv_rule": "rule",
                                    "response_lag": "response_lag",
                                    "mv_ease_off_gap": "ease_off_gap",
-                                   "mv_ease_off_decel": "ease_off_decel"}
+                                   "mv_ease_off_decel": "ease_off_decel",
+                                   "mv_anticipation": "anticipation"}
 
 
 def check_reaction_delay(value: Any, name: str = "reaction_delay") -> float:

@@ -75,7 +75,12 @@ class IDMParams:
     overlapping only; the inflow family uses the jam distance s0 = 2 m, for ramp vehicles that
     enter level with an MV) and ``ease_off_decel`` (m/s^2; the most the easing off brakes: inf,
     the first release's, whose law brakes at -6 m/s^2 for a ramp vehicle driving level with the
-    MV in the convergence area; the inflow family uses IDM's comfortable b = 2)."""
+    MV in the convergence area; the inflow family uses IDM's comfortable b = 2) and
+    ``anticipation`` (temporal anticipation of the Human Driver Model: the driver extrapolates
+    what it perceived ``reaction_delay`` ago to now at constant acceleration,
+    :func:`anticipate`, before deciding; False, the first release's; True in inflow, where a
+    queue of drivers with 0.5 s headways and a 0.5 s delay is otherwise string-unstable and
+    rear-ends at the bottleneck)."""
 
     v0: float = 12.0
     a_max: float = 1.5
@@ -89,6 +94,7 @@ class IDMParams:
     decision_hold: float | None = None
     ease_off_gap: float = 0.0
     ease_off_decel: float = math.inf
+    anticipation: bool = False
 
     def __post_init__(self) -> None:
         check_reaction_delay(self.reaction_delay)
@@ -288,6 +294,39 @@ def reactive_idm(obs, headway, omega, prm, game, accel, reactive, yielding, last
 
 
 @njit(cache=True)
+def _ahead(o, q, base, tau):
+    """Vehicle fields ``s, v, a`` at ``o[base:base + 3]`` moved ``tau`` s ahead into ``q``."""
+    s, v, a = o[base], o[base + 1], o[base + 2]
+    t = tau
+    if a < 0.0 and v + a * tau < 0.0:
+        t = v / -a  # it stops before tau: its position is where it stops
+    q[base] = s + v * t + 0.5 * a * t * t
+    q[base + 1] = max(v + a * tau, 0.0)
+
+
+@njit(cache=True)
+def anticipate(obs, tau, out):
+    """The Human Driver Model's temporal anticipation (Treiber, Kesting & Helbing, "Delays,
+    inaccuracies and anticipation in microscopic traffic models", Physica A 360, 2006): every
+    vehicle of MV observations ``obs`` ``(B, M, MV_OBS_DIM)`` (the driver itself, its leader,
+    follower and challenger, when present) moved ``tau`` s ahead at constant acceleration,
+    ``s + v tau + a tau^2 / 2`` and ``max(v + a tau, 0)``, into ``out`` (same shape; the other
+    fields copied)."""
+    for i in range(obs.shape[0]):
+        for k in range(obs.shape[1]):
+            o, q = obs[i, k], out[i, k]
+            for f in range(obs.shape[2]):
+                q[f] = o[f]
+            _ahead(o, q, 0, tau)
+            if o[3] > 0.5:
+                _ahead(o, q, 4, tau)
+            if o[7] > 0.5:
+                _ahead(o, q, 8, tau)
+            if o[15] > 0.5 or o[16] > 0.5:
+                _ahead(o, q, 11, tau)
+
+
+@njit(cache=True)
 def lag_step(applied, commanded, gain, emergency_decel, lagged):
     """The response lag of every driver: ``applied`` ``(B, M)`` (the last applied
     accelerations, m/s^2) moves toward ``commanded`` by ``gain = Ts / tau`` of the difference,
@@ -448,6 +487,7 @@ class Drivers:
         self._gain = params.lag_gain
         self._lag_on = params.response_lag > 0
         self._emergency = float(params.emergency_decel)
+        self._tau = float(params.reaction_delay) if params.anticipation else 0.0
         shape = headway.shape
         self.command = np.zeros(shape)   # commanded (IDM/ACC) acceleration, m/s^2
         self.applied = np.zeros(shape)   # applied acceleration after the lag, m/s^2
@@ -475,6 +515,10 @@ class Drivers:
                       self.yielding[r], self._last[r], self._since[r], self.applied[r],
                       self._lagged[r])
         hw, om, cmd, reactive, yielding, last, since, applied, lagged = arrays
+        if self._tau > 0.0:  # temporal anticipation: what it perceived, extrapolated to now
+            seen = np.empty(obs.shape)
+            anticipate(obs, self._tau, seen)
+            obs = seen
         reactive_idm(obs, hw, om, self._prm, self._game, cmd, reactive, yielding, last, since,
                      self._hold)
         lag_step(applied, cmd, self._gain, self._emergency, lagged)

@@ -36,8 +36,10 @@ class InflowScenario(inflow.InflowDemand):
     level with an MV, and the paper scenarios' 0 m made a yielding MV brake at -6 m/s^2 behind
     one projected 0.5 m ahead) and ``mv_ease_off_decel`` (m/s^2, ``ease_off_decel``; default
     IDM's comfortable b = 2: the paper's law brakes at -6 m/s^2 for a ramp vehicle driving
-    level with the MV in the convergence area, and the MVs behind rear-ended it). The
-    convergence area is the road's 100 m."""
+    level with the MV in the convergence area, and the MVs behind rear-ended it) and
+    ``mv_anticipation`` (default True: the Human Driver Model's temporal anticipation, without
+    which queues of 0.5 s headways behind a slow merge rear-ended each other). The convergence
+    area is the road's 100 m."""
 
     name: str = "inflow"
     reaction_delay: float = human.REACTION_DELAY
@@ -45,6 +47,7 @@ class InflowScenario(inflow.InflowDemand):
     response_lag: float = human.RESPONSE_LAG
     mv_ease_off_gap: float = 2.0
     mv_ease_off_decel: float = 2.0
+    mv_anticipation: bool = True
 
     def validate(self) -> None:
         super().validate()
@@ -56,6 +59,9 @@ class InflowScenario(inflow.InflowDemand):
                 and self.mv_ease_off_decel > 0):
             raise ScenarioError(f"scenario field 'mv_ease_off_decel' must be a deceleration "
                                 f"> 0 m/s^2, got {self.mv_ease_off_decel!r}")
+        if not isinstance(self.mv_anticipation, bool):
+            raise ScenarioError(f"scenario field 'mv_anticipation' must be true or false, got "
+                                f"{self.mv_anticipation!r}")
         if not (isinstance(self.name, str) and self.name):
             raise ScenarioError(f"scenario field 'name' must be a non-empty string, got "
                                 f"{self.name!r}")
@@ -176,6 +182,10 @@ class InflowInstance:
     @property
     def mv_ease_off_decel(self) -> float:
         return float(self.scenario.mv_ease_off_decel)
+
+    @property
+    def mv_anticipation(self) -> bool:
+        return bool(self.scenario.mv_anticipation)
 
 
 def _preset(name: str, demand: inflow.InflowDemand) -> InflowScenario:

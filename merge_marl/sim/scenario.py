@@ -56,6 +56,7 @@ class ScenarioInstance:
     n_av: int = 1
     mv_ease_off_gap: float = 0.0
     mv_ease_off_decel: float = math.inf
+    mv_anticipation: bool = False
 
     @property
     def n_mv(self) -> int:
@@ -97,6 +98,8 @@ def _validate_common(sc: Scenario | RandomScenario) -> None:
     _check(isinstance(sc.mv_ease_off_decel, int | float) and not isinstance(
         sc.mv_ease_off_decel, bool) and sc.mv_ease_off_decel > 0, "mv_ease_off_decel",
         sc.mv_ease_off_decel, "must be a deceleration > 0 m/s^2 (inf: none)")
+    _check(isinstance(sc.mv_anticipation, bool), "mv_anticipation", sc.mv_anticipation,
+           "must be true or false")
     lo, hi = sc.headway_clip
     _check(_finite(lo) and _finite(hi) and 0.1 <= lo <= hi <= 10, "headway_clip",
            sc.headway_clip, "must be (lo, hi) with 0.1 <= lo <= hi <= 10 s")
@@ -116,7 +119,8 @@ class _CommonFields:
     (0 to :data:`MAX_AV`; 1 in the paper): AV ``k > 0`` starts :data:`AV_SPACING` m behind AV
     ``k - 1`` on the ramp at the same speed; ``mv_ease_off_gap`` (m, the MVs'
     :class:`merge_marl.sim.idm.IDMParams` ``ease_off_gap``; 0 in the paper's scenarios) and
-    ``mv_ease_off_decel`` (m/s^2, ``ease_off_decel``; inf in the paper's scenarios)."""
+    ``mv_ease_off_decel`` (m/s^2, ``ease_off_decel``; inf in the paper's scenarios) and
+    ``mv_anticipation`` (``anticipation``; False in the paper's scenarios)."""
 
     duration_s: float = 30.0
     conv_length: float = road.CONV_LENGTH
@@ -127,6 +131,7 @@ class _CommonFields:
     n_av: int = 1
     mv_ease_off_gap: float = 0.0
     mv_ease_off_decel: float = math.inf
+    mv_anticipation: bool = False
 
 
 #: Per-MV fields that accept one number for every MV.
@@ -214,7 +219,8 @@ class Scenario(_CommonFields):
                                 float(self.conv_length), float(self.duration_s),
                                 float(self.reaction_delay), self.mv_rule,
                                 float(self.response_lag), self.n_av,
-                                float(self.mv_ease_off_gap), float(self.mv_ease_off_decel))
+                                float(self.mv_ease_off_gap), float(self.mv_ease_off_decel),
+                                self.mv_anticipation)
 
 
 @dataclass(frozen=True)
@@ -278,7 +284,8 @@ class RandomScenario(_CommonFields):
                                 float(self.conv_length), float(self.duration_s),
                                 float(self.reaction_delay), self.mv_rule,
                                 float(self.response_lag), self.n_av,
-                                float(self.mv_ease_off_gap), float(self.mv_ease_off_decel))
+                                float(self.mv_ease_off_gap), float(self.mv_ease_off_decel),
+                                self.mv_anticipation)
 
 
 AnyScenario = Scenario | RandomScenario
