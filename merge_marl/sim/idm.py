@@ -73,9 +73,10 @@ class IDMParams:
     following the projected ramp vehicle while that bumper gap is below it and the vehicle is
     still on the ramp, upstream of the merge point: 0, the first release's, behind or
     overlapping only; the inflow family uses the jam distance s0 = 2 m, for ramp vehicles that
-    enter level with an MV) and ``ease_off_decel`` (m/s^2; the most the easing off brakes: inf,
-    the first release's, whose law brakes at -6 m/s^2 for a ramp vehicle driving level with the
-    MV in the convergence area; the inflow family uses IDM's comfortable b = 2) and
+    enter level with an MV) and ``ease_off_decel`` (m/s^2; the most the easing off brakes:
+    None, no limit, the first release's, whose law brakes at -6 m/s^2 for a ramp vehicle
+    driving level with the MV in the convergence area; the inflow family uses IDM's comfortable
+    b = 2) and
     ``anticipation`` (temporal anticipation of the Human Driver Model: the driver extrapolates
     what it perceived ``reaction_delay`` ago to now at constant acceleration,
     :func:`anticipate`, before deciding; False, the first release's; True in inflow, where a
@@ -93,7 +94,7 @@ class IDMParams:
     emergency_decel: float = EMERGENCY_DECEL
     decision_hold: float | None = None
     ease_off_gap: float = 0.0
-    ease_off_decel: float = math.inf
+    ease_off_decel: float | None = None
     anticipation: bool = False
 
     def __post_init__(self) -> None:
@@ -105,9 +106,10 @@ class IDMParams:
                 and 0.0 <= self.ease_off_gap <= 10.0):
             raise ValueError(f"ease_off_gap must be a gap in [0, 10] m, got "
                              f"{self.ease_off_gap!r}")
-        if not (isinstance(self.ease_off_decel, int | float) and self.ease_off_decel > 0):
-            raise ValueError(f"ease_off_decel must be a deceleration > 0 m/s^2 (inf: none), "
-                             f"got {self.ease_off_decel!r}")
+        if self.ease_off_decel is not None and not (
+                isinstance(self.ease_off_decel, int | float) and self.ease_off_decel > 0):
+            raise ValueError(f"ease_off_decel must be a deceleration > 0 m/s^2 (None: no "
+                             f"limit), got {self.ease_off_decel!r}")
         if not (math.isfinite(self.emergency_decel) and self.emergency_decel > 0):
             raise ValueError(f"emergency_decel must be a positive deceleration (m/s^2), got "
                              f"{self.emergency_decel!r}")
@@ -181,7 +183,7 @@ def param_vector(p: IDMParams) -> np.ndarray:
     return np.array([p.s0, p.a_max, p.b, float(p.delta), p.v0, p.boost_speed, MIN_GAP,
                      ACC_COOLNESS, road.VEHICLE_LENGTH, games.V_MIN, games.SAFE_HEADWAY,
                      games.T_MIN, road.A_MIN, road.A_MAX, float(p.ease_off), p.ease_off_gap,
-                     p.ease_off_decel])
+                     math.inf if p.ease_off_decel is None else p.ease_off_decel])
 
 
 @njit(cache=True)

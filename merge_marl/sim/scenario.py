@@ -55,7 +55,7 @@ class ScenarioInstance:
     response_lag: float = human.RESPONSE_LAG
     n_av: int = 1
     mv_ease_off_gap: float = 0.0
-    mv_ease_off_decel: float = math.inf
+    mv_ease_off_decel: float | None = None
     mv_anticipation: bool = False
 
     @property
@@ -95,9 +95,10 @@ def _validate_common(sc: Scenario | RandomScenario) -> None:
            and 0 <= sc.n_av <= MAX_AV, "n_av", sc.n_av, f"must be an integer in [0, {MAX_AV}]")
     _check(_finite(sc.mv_ease_off_gap) and 0 <= sc.mv_ease_off_gap <= 10, "mv_ease_off_gap",
            sc.mv_ease_off_gap, "must be in [0, 10] m")
-    _check(isinstance(sc.mv_ease_off_decel, int | float) and not isinstance(
-        sc.mv_ease_off_decel, bool) and sc.mv_ease_off_decel > 0, "mv_ease_off_decel",
-        sc.mv_ease_off_decel, "must be a deceleration > 0 m/s^2 (inf: none)")
+    _check(sc.mv_ease_off_decel is None or (_finite(sc.mv_ease_off_decel)
+                                             and sc.mv_ease_off_decel > 0),
+           "mv_ease_off_decel", sc.mv_ease_off_decel,
+           "must be a deceleration > 0 m/s^2 or none (no limit)")
     _check(isinstance(sc.mv_anticipation, bool), "mv_anticipation", sc.mv_anticipation,
            "must be true or false")
     lo, hi = sc.headway_clip
@@ -119,7 +120,7 @@ class _CommonFields:
     (0 to :data:`MAX_AV`; 1 in the paper): AV ``k > 0`` starts :data:`AV_SPACING` m behind AV
     ``k - 1`` on the ramp at the same speed; ``mv_ease_off_gap`` (m, the MVs'
     :class:`merge_marl.sim.idm.IDMParams` ``ease_off_gap``; 0 in the paper's scenarios) and
-    ``mv_ease_off_decel`` (m/s^2, ``ease_off_decel``; inf in the paper's scenarios) and
+    ``mv_ease_off_decel`` (m/s^2 or None, ``ease_off_decel``; None in the paper's scenarios) and
     ``mv_anticipation`` (``anticipation``; False in the paper's scenarios)."""
 
     duration_s: float = 30.0
@@ -130,7 +131,7 @@ class _CommonFields:
     response_lag: float = human.RESPONSE_LAG
     n_av: int = 1
     mv_ease_off_gap: float = 0.0
-    mv_ease_off_decel: float = math.inf
+    mv_ease_off_decel: float | None = None
     mv_anticipation: bool = False
 
 
@@ -219,7 +220,7 @@ class Scenario(_CommonFields):
                                 float(self.conv_length), float(self.duration_s),
                                 float(self.reaction_delay), self.mv_rule,
                                 float(self.response_lag), self.n_av,
-                                float(self.mv_ease_off_gap), float(self.mv_ease_off_decel),
+                                float(self.mv_ease_off_gap), self.mv_ease_off_decel,
                                 self.mv_anticipation)
 
 
@@ -284,7 +285,7 @@ class RandomScenario(_CommonFields):
                                 float(self.conv_length), float(self.duration_s),
                                 float(self.reaction_delay), self.mv_rule,
                                 float(self.response_lag), self.n_av,
-                                float(self.mv_ease_off_gap), float(self.mv_ease_off_decel),
+                                float(self.mv_ease_off_gap), self.mv_ease_off_decel,
                                 self.mv_anticipation)
 
 
