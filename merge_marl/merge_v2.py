@@ -110,7 +110,7 @@ merge_v2.parallel_env(scenario="S1", max_cycles=None, render_mode=None,
 
 ## Version History
 
-* v2 (merge-marl 0.3): several AVs and human ramp drivers. The AV observation grows from 56 to
+* v2 (merge-marl 0.2, second release, mixed autonomy): several AVs and human ramp drivers. The AV observation grows from 56 to
   60 floats (fields 6-9: the ramp vehicle that concerns it, its ramp leader before its merge
   and the ramp vehicle cutting in ahead after it); an observation slot's `id` is `kind *
   100000 + number` (MVs unchanged); the state vector is fixed-size per vehicle slot
@@ -118,7 +118,7 @@ merge_v2.parallel_env(scenario="S1", max_cycles=None, render_mode=None,
   scenarios; `controlled` takes `"hv"`; human ramp drivers (`ramp-idm`) and AVs each driven by
   their own policy instance inside the env; spaces seeded per agent. Table II trajectories with
   `n_av = 1` are unchanged (the MV observation layout too); the shipped `ppo` was retrained.
-* v1 (merge-marl 0.2): the built-in human MV drivers respond like humans: after the reaction
+* v1 (merge-marl 0.2 in development, credible interaction): the built-in human MV drivers respond like humans: after the reaction
   delay their applied acceleration follows the commanded one through a first-order lag
   (`response_lag`, default 0.3 s, bypassed when braking harder than 3 m/s^2) and a
   Yield/Accelerate decision is held at least the reaction time (hysteresis); their options

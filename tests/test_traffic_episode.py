@@ -101,3 +101,28 @@ def test_leaderboard_prints_the_traffic_table(tmp_path):
     md = (out / "leaderboard.md").read_text()
     assert "Throughput (veh/h)" in md and "Ramp merge rate (%)" in md
     assert "Terminal speed" not in md
+
+
+def test_run_episode_refuses_several_table_ii_avs_with_a_clear_error():
+    with pytest.raises(ValueError, match="n_av = 2"):
+        merge_marl.run_episode("S1", "egt", 0, n_av=2)
+
+
+def test_two_avs_on_a_table_ii_scenario_follow_each_other_and_both_merge():
+    """n_av = 2 through the PettingZoo env, each AV its own EGT: the second follows the first
+    on the ramp (its ramp leader) and both merge without a collision (S1, seeds 0-4)."""
+    for seed in range(5):
+        env = merge_marl.parallel_env("S1", n_av=2, controlled=("av",), duration_s=40.0)
+        pols = {a: merge_marl.make_policy("egt") for a in env.possible_agents}
+        obs, _ = env.reset(seed=seed)
+        for a, p in pols.items():
+            p.reset(a, seed)
+        gaps = []
+        while env.agents:
+            w = env.world
+            if not w.merged[0, 1] and not w.merged[0, 0]:
+                gaps.append(w.s[0, 0] - w.s[0, 1] - 5.0)
+            obs, *_ = env.step({a: pols[a].act(obs[a]) for a in env.agents})
+        w = env.world
+        assert not w.collided[0] and w.merged[0, :2].all(), seed
+        assert min(gaps) > 0.0  # the second AV never ran into the first on the ramp

@@ -69,6 +69,11 @@ def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, see
     new_mv = mv_factory(mv_policy, mv_kwargs)
 
     env = parallel_env(scenario, **overrides)
+    if env.scenario.n_av != 1:
+        raise ValueError(f"run_episode records the Table II scenarios with one AV, got n_av = "
+                         f"{env.scenario.n_av}; step several AVs through the PettingZoo env "
+                         "(merge_marl.parallel_env(..., n_av=k), each AV its own policy), or "
+                         "use an inflow scenario")
     obs, _ = env.reset(seed=seed)
     inst = env.instance
     agents = list(env.agents)
