@@ -77,6 +77,33 @@ def bench_pettingzoo(scenario: str, seconds: float, repeats: int) -> dict:
     return {**out, "vehicles": len(env.possible_agents), "sim_s_per_step": road.TS}
 
 
+def bench_pettingzoo_traffic(scenario: str, seconds: float, repeats: int) -> dict:
+    """The PettingZoo env on an inflow scenario, every vehicle an agent: agents join and leave,
+    so the actions are built each step (for the agents present) and ``vehicles`` is the mean
+    number on the road per step (vehicle-steps / steps). Constant actions (no lane change):
+    MVs rear-end within tens of seconds, so the episodes are short; this is the step's cost,
+    not a traffic run."""
+    env = merge_marl.parallel_env(scenario)
+    count = {"agent_steps": 0}
+
+    def run(budget: float) -> int:
+        steps, seed, t_end = 0, 0, time.perf_counter() + budget
+        while time.perf_counter() < t_end:
+            env.reset(seed=seed)
+            seed += 1
+            while env.agents:
+                count["agent_steps"] += len(env.agents)
+                env.step({a: (MV_ACTION if a.startswith("mv_") else AV_ACTION)
+                          for a in env.agents})
+                steps += 1
+        count["steps"] = count.get("steps", 0) + steps
+        return steps
+
+    out = _timed(run, seconds, repeats)
+    return {**out, "vehicles": count["agent_steps"] / max(count["steps"], 1),
+            "sim_s_per_step": road.TS}
+
+
 def _episodes_runner(env, action):
     """A ``run(budget)`` that steps a Gymnasium env through seeded episodes for ``budget`` s."""
 
@@ -166,6 +193,8 @@ def _machine() -> dict:
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="S1")
+    ap.add_argument("--traffic", default="inflow-25",
+                    help="an inflow scenario for the PettingZoo env's traffic row ('' for none)")
     ap.add_argument("--sizes", default="1,64,1024,8192", help="vector env batch sizes")
     ap.add_argument("--seconds", type=float, default=2.0, help="wall seconds per run")
     ap.add_argument("--repeats", type=int, default=5, help="runs per measurement (median)")
@@ -186,6 +215,9 @@ def main(argv: list[str] | None = None) -> dict:
 
     rows: dict[str, dict] = {}
     rows["pettingzoo"] = bench_pettingzoo(args.scenario, args.seconds, args.repeats)
+    if args.traffic:
+        rows[f"pettingzoo {args.traffic}"] = bench_pettingzoo_traffic(args.traffic, args.seconds,
+                                                                       args.repeats)
     rows["av_env"] = bench_av_env(args.scenario, args.seconds, args.repeats)
     for b in sizes:
         rows[f"vector_env B={b}"] = bench_vector(args.scenario, b, args.seconds, args.repeats)

@@ -293,3 +293,25 @@ def test_import_is_light():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout
     assert out.strip() == "[]"
+
+
+@pytest.mark.parametrize(("field", "value"), [
+    ("mv_ease_off_gap", -1.0), ("mv_ease_off_decel", 0.0), ("mv_anticipation", 1),
+    ("reaction_delay", 0.05), ("mv_rule", "polite"), ("av_share", 1.5), ("name", ""),
+    ("main_flow", 2000.0), ("n_av", 2)])
+def test_inflow_scenario_fields_are_validated_by_name(field, value):
+    from merge_marl.sim.scenario import get_scenario
+
+    with pytest.raises((ScenarioError, TypeError), match=field if field != "n_av" else "n_av"):
+        get_scenario("inflow-25", **{field: value})
+
+
+def test_inflow_scenario_files_and_presets():
+    from merge_marl.sim.inflow_scenario import INFLOW_SCENARIOS
+    from merge_marl.sim.scenario import get_scenario, list_scenarios
+
+    assert set(INFLOW_SCENARIOS) <= set(list_scenarios())
+    sc = get_scenario({"family": "inflow", "main_flow": 760.0, "ramp_flow": 240.0,
+                       "av_share": 0.0, "name": "inflow-0"})
+    assert sc.n_av == 0 and sc.pool == (35, 8) and sc.agents()[-1] == "hv_7"
+    assert [get_scenario(n).n_av for n in INFLOW_SCENARIOS] == [1, 2, 3, 8]

@@ -104,3 +104,33 @@ def omega_from_headway(T: np.ndarray | float) -> np.ndarray | float:
     (conservative). This is the MV's ground truth for the style estimators.
     """
     return np.clip((2.5 - np.asarray(T, dtype=float)) / 2.0, 0.05, 0.95)
+
+
+def check_driver_fields(sc: Any) -> None:
+    """Validate a scenario's human-driver fields (every family has them): ``reaction_delay``,
+    ``mv_rule``, ``response_lag``, ``mv_ease_off_gap`` (m, in [0, 10]), ``mv_ease_off_decel``
+    (m/s^2 > 0, or None) and ``mv_anticipation`` (bool); a ``ScenarioError`` naming the
+    field and the value."""
+    from merge_marl.sim.errors import ScenarioError
+
+    def finite(x: Any) -> bool:
+        return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+    try:
+        check_reaction_delay(sc.reaction_delay, "scenario field 'reaction_delay'")
+        check_rule(sc.mv_rule, "scenario field 'mv_rule'")
+        check_response_lag(sc.response_lag, "scenario field 'response_lag'")
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+    problems = (
+        ("mv_ease_off_gap", finite(sc.mv_ease_off_gap) and 0 <= sc.mv_ease_off_gap <= 10,
+         "must be in [0, 10] m"),
+        ("mv_ease_off_decel", sc.mv_ease_off_decel is None or (
+            finite(sc.mv_ease_off_decel) and sc.mv_ease_off_decel > 0),
+         "must be a deceleration > 0 m/s^2 or none (no limit)"),
+        ("mv_anticipation", isinstance(sc.mv_anticipation, bool), "must be true or false"),
+    )
+    for name, ok, requirement in problems:
+        if not ok:
+            raise ScenarioError(f"scenario field '{name}' {requirement}, got "
+                                f"{getattr(sc, name)!r}")

@@ -51,26 +51,10 @@ class InflowScenario(inflow.InflowDemand):
 
     def validate(self) -> None:
         super().validate()
-        if not (isinstance(self.mv_ease_off_gap, int | float)
-                and 0 <= self.mv_ease_off_gap <= 10):
-            raise ScenarioError(f"scenario field 'mv_ease_off_gap' must be in [0, 10] m, got "
-                                f"{self.mv_ease_off_gap!r}")
-        if not (isinstance(self.mv_ease_off_decel, int | float)
-                and self.mv_ease_off_decel > 0):
-            raise ScenarioError(f"scenario field 'mv_ease_off_decel' must be a deceleration "
-                                f"> 0 m/s^2, got {self.mv_ease_off_decel!r}")
-        if not isinstance(self.mv_anticipation, bool):
-            raise ScenarioError(f"scenario field 'mv_anticipation' must be true or false, got "
-                                f"{self.mv_anticipation!r}")
         if not (isinstance(self.name, str) and self.name):
             raise ScenarioError(f"scenario field 'name' must be a non-empty string, got "
                                 f"{self.name!r}")
-        try:
-            human.check_reaction_delay(self.reaction_delay, "scenario field 'reaction_delay'")
-            human.check_rule(self.mv_rule, "scenario field 'mv_rule'")
-            human.check_response_lag(self.response_lag, "scenario field 'response_lag'")
-        except ValueError as exc:
-            raise ScenarioError(str(exc)) from None
+        human.check_driver_fields(self)
         n = inflow.road_capacity(self)  # also checks main_flow against the capacity
         if n > inflow.MAX_VEHICLES:
             raise ScenarioError(f"scenario '{self.name}': main_flow, ramp_flow and duration_s "

@@ -93,23 +93,10 @@ def _validate_common(sc: Scenario | RandomScenario) -> None:
            sc.conv_length, "must be in [10, 1000] m")
     _check(isinstance(sc.n_av, int) and not isinstance(sc.n_av, bool)
            and 0 <= sc.n_av <= MAX_AV, "n_av", sc.n_av, f"must be an integer in [0, {MAX_AV}]")
-    _check(_finite(sc.mv_ease_off_gap) and 0 <= sc.mv_ease_off_gap <= 10, "mv_ease_off_gap",
-           sc.mv_ease_off_gap, "must be in [0, 10] m")
-    _check(sc.mv_ease_off_decel is None or (_finite(sc.mv_ease_off_decel)
-                                             and sc.mv_ease_off_decel > 0),
-           "mv_ease_off_decel", sc.mv_ease_off_decel,
-           "must be a deceleration > 0 m/s^2 or none (no limit)")
-    _check(isinstance(sc.mv_anticipation, bool), "mv_anticipation", sc.mv_anticipation,
-           "must be true or false")
     lo, hi = sc.headway_clip
     _check(_finite(lo) and _finite(hi) and 0.1 <= lo <= hi <= 10, "headway_clip",
            sc.headway_clip, "must be (lo, hi) with 0.1 <= lo <= hi <= 10 s")
-    try:
-        human.check_reaction_delay(sc.reaction_delay, "scenario field 'reaction_delay'")
-        human.check_rule(sc.mv_rule, "scenario field 'mv_rule'")
-        human.check_response_lag(sc.response_lag, "scenario field 'response_lag'")
-    except ValueError as exc:
-        raise ScenarioError(str(exc)) from None
+    human.check_driver_fields(sc)
 
 
 @dataclass(frozen=True, kw_only=True)
