@@ -125,7 +125,7 @@ def _episodes_runner(env, action):
 def bench_av_env(scenario: str, seconds: float, repeats: int) -> dict:
     env = merge_marl.av_env(scenario)
     out = _timed(_episodes_runner(env, AV_ACTION), seconds, repeats)
-    return {**out, "vehicles": env.parallel_env.n_mv_max + 1, "sim_s_per_step": road.TS}
+    return {**out, "vehicles": env.parallel_env.n_slots, "sim_s_per_step": road.TS}
 
 
 def bench_vector(scenario: str, num_envs: int, seconds: float, repeats: int) -> dict:

@@ -38,7 +38,7 @@ from merge_marl.sim.observation import (
     av_observations,
     mv_observations,
 )
-from merge_marl.sim.rewards import slot_rewards
+from merge_marl.sim.rewards import row_rewards
 from merge_marl.sim.scenario import AnyScenario, get_scenario, is_inflow
 from merge_marl.sim.world import KIND_AV, KIND_HV, KIND_MV, World
 
@@ -146,6 +146,7 @@ class MergeParallelEnv(ParallelEnv):
         self._vehicles = vehicles
         self._slot = {a: i for i, a in enumerate(vehicles)}
         self._kind = np.array([_KIND_CODE[agent_kind(a)] for a in vehicles], dtype=np.int64)
+        self._is_ramp = (self._kind != KIND_MV).tolist()
         agents = [a for a in vehicles if agent_kind(a) in self.controlled]
         if not agents:
             raise ValueError(f"scenario '{self.scenario.name}' has no vehicle of the "
@@ -196,6 +197,7 @@ class MergeParallelEnv(ParallelEnv):
         self._seed = seed
         self.instance = self._sampled.sample(self._rng)
         self.world = World.empty(1, self.n_slots)
+        self._roster_key: tuple[str, ...] | None = None
         self._drivers: dict[str, Any] = {}
         self._clipped = dict.fromkeys(self.possible_agents, 0)
         self.av_decision = {}
@@ -228,9 +230,8 @@ class MergeParallelEnv(ParallelEnv):
         before = list(self.agents)
         _, exited, entered, over = self._advance(accel, lateral)
         obs = {a: self._all_obs[a] for a in before}
-        rewards = dict(zip(before, (self._reward_buf[self._slot[a]] for a in before),
-                           strict=True))
-        rewards = {a: float(r) for a, r in rewards.items()}
+        values = self._reward_buf.tolist()
+        rewards = {a: values[self._slot[a]] for a in before}
         while not over and not self.agents:  # no agent on the road: traffic runs on alone
             _, more_exited, more, over = self._advance(*self._validated_actions({}))
             exited += more_exited
@@ -261,23 +262,29 @@ class MergeParallelEnv(ParallelEnv):
         forced_before = w.forced_stop[0].copy()
         failed_before = bool(w.merge_failed[0])
         w.step(accel, lateral)
-        ramp = w.ramp[0]
-        newly = ramp & w.merged[0] & ~merged_before
-        failed = ramp & ((w.forced_stop[0] & ~forced_before) | (
-            (bool(w.merge_failed[0]) and not failed_before) & ~w.merged[0]
-            & (w.s[0] >= w.conv_length[0])))
-        slot_rewards(w.v[0], w.a[0], a_before, w.crashed[0], newly, failed, self._reward_buf)
+        row_rewards(w.v[0], w.a[0], a_before, w.crashed[0], w.ramp[0], w.merged[0],
+                    merged_before, w.forced_stop[0], forced_before, w.s[0],
+                    float(w.conv_length[0]), bool(w.merge_failed[0]) and not failed_before,
+                    self._reward_buf)
         stepped = self._live
-        exited = [a for a in stepped if w.exited[0, self._slot[a]]]
+        exited = ([a for a in stepped if w.exited[0, self._slot[a]]]
+                  if self.inflow and w.exited[0].any() else [])
         entered = self._enter_arrivals() if self.inflow else []
         over = bool(w.done()[0]) or int(w.step_count[0]) >= self.horizon
-        gone = set(exited)
-        self._live = [] if over else [a for a in stepped + entered if a not in gone]
-        self._live.sort(key=self._slot.__getitem__)
-        self.agents = [a for a in self._live if agent_kind(a) in self.controlled]
+        if over:
+            self._set_live([])
+        elif exited or entered:
+            gone = set(exited)
+            self._set_live(sorted((a for a in stepped + entered if a not in gone),
+                                  key=self._slot.__getitem__))
         # the agents' (the leaving ones' last) and the built-in drivers' observations
         self._observe(stepped + [a for a in entered if a not in stepped])
         return stepped, exited, entered, over
+
+    def _set_live(self, live: list[str]) -> None:
+        """The vehicles on the road (slot order) and, of them, the agents."""
+        self._live = live
+        self.agents = [a for a in live if agent_kind(a) in self.controlled]
 
     # ------------------------------------------------------------------ traffic
     def _start_inflow(self) -> None:
@@ -428,35 +435,45 @@ class MergeParallelEnv(ParallelEnv):
         """Compute the observations of ``vehicles`` into ``_all_obs`` (the agents' and the
         built-in drivers'; a vehicle that has left gets its last one)."""
         w = self.world
-        slots = [self._slot[a] for a in vehicles]
-        ramp = [(a, i) for a, i in zip(vehicles, slots, strict=True)
-                if self._kind[i] != KIND_MV]
+        key = tuple(vehicles)
+        if key != self._roster_key:  # who is observed changed: recompute the slot lists
+            slots = [self._slot[a] for a in vehicles]
+            kinds = [int(self._kind[i]) for i in slots]
+            mvs = [(a, i) for a, i, k in zip(vehicles, slots, kinds, strict=True) if k == KIND_MV]
+            ramp = [a for a, k in zip(vehicles, kinds, strict=True) if k != KIND_MV]
+            egos = np.array([[self._slot[a] for a in ramp]], dtype=np.int64)
+            self._roster_key, self._roster = key, (mvs, ramp, egos)
+        mvs, ramp, egos = self._roster
         obs: dict[str, np.ndarray] = {}
-        if len(ramp) < len(vehicles):
+        if mvs:
             mv = mv_observations(w, np.float32)[0]
-            obs.update((a, mv[i]) for a, i in zip(vehicles, slots, strict=True)
-                       if self._kind[i] == KIND_MV)
+            for a, i in mvs:
+                obs[a] = mv[i]
         if ramp:
-            egos = np.array([[i for _, i in ramp]], dtype=np.int64)
             av = av_observations(w, np.float32, egos)[0]
-            obs.update((a, av[k]) for k, (a, _) in enumerate(ramp))
+            for k, a in enumerate(ramp):
+                obs[a] = av[k]
         self._all_obs = obs
 
     def _infos(self, obs: dict[str, np.ndarray], exited) -> dict[str, dict]:
         w = self.world
-        ramp = w.ramp[0] & (w.active[0] | w.exited[0])
+        merged = w.merged[0].tolist()
+        forced = w.forced_stop[0].tolist()
+        seen = w.active[0] | w.exited[0]
+        all_merged = bool((w.merged[0] | ~(w.ramp[0] & seen)).all())
         events = {"collision": bool(w.collided[0]), "merge_failed": bool(w.merge_failed[0]),
-                  "step": int(w.step_count[0]),
-                  "all_merged": bool(w.merged[0][ramp].all())}
+                  "step": int(w.step_count[0]), "all_merged": all_merged}
         gone = set(exited)
         out = {}
         for a in obs:
             i = self._slot[a]
             info = {"view": ObsView(a, obs[a]), "clipped": self._clipped[a], **events,
-                    "merged": bool(w.merged[0, i]) if self._kind[i] != KIND_MV
-                    else events["all_merged"], "exited": a in gone}
-            if self._kind[i] != KIND_MV:
-                info["forced_stop"] = bool(w.forced_stop[0, i])
+                    "exited": a in gone}
+            if self._is_ramp[i]:
+                info["merged"] = merged[i]
+                info["forced_stop"] = forced[i]
+            else:
+                info["merged"] = all_merged
             out[a] = info
         return out
 

@@ -44,6 +44,21 @@ def vehicle_reward(v: float, a: float, a_before: float, crashed: bool, newly_mer
 
 
 @njit(cache=True)
+def row_rewards(v, a, a_before, crashed, ramp, merged, merged_before, forced, forced_before, s,
+                conv_length, new_failure, out):
+    """The rewards of one row's slots after a step from the flags before and after it: a ramp
+    vehicle's merge terms are ``newly merged`` and ``a merge failure`` (``new_failure``: the
+    row's merge_failed flag was set in this step, and this vehicle is the unmerged one at the
+    end of the convergence area) or ``a new forced stop``. The PettingZoo env's per-agent
+    rewards, compiled (a dozen NumPy calls per step otherwise)."""
+    for i in range(v.shape[0]):
+        newly = ramp[i] and merged[i] and not merged_before[i]
+        failed = ramp[i] and ((forced[i] and not forced_before[i]) or (
+            new_failure and not merged[i] and s[i] >= conv_length))
+        out[i] = vehicle_reward(v[i], a[i], a_before[i], crashed[i], newly, failed)
+
+
+@njit(cache=True)
 def slot_rewards(v, a, a_before, crashed, newly_merged, merge_failed, out):
     """:func:`vehicle_reward` of every slot of one row into ``out`` (the PettingZoo env's
     per-agent rewards): ``newly_merged`` / ``merge_failed`` ``(N,)`` are the ramp vehicles'
