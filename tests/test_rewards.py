@@ -31,3 +31,26 @@ def test_env_pays_the_av_its_merge_bonus_once():
                                "mv_0": np.zeros(1, np.float32)})
         bonus_steps += rew["av_0"] > 4.0
     assert bonus_steps == 1 and env.world.merged[0, 0]
+
+
+def test_row_rewards_by_hand():
+    """Slot 0 a ramp vehicle that merged this step, slot 1 a ramp vehicle newly stopped by the
+    lane end, slot 2 an MV in a collision; at 10 m/s with no jerk each earns 0.1 (progress)."""
+    from merge_marl.sim.rewards import R_COLLISION, R_MERGE_FAILED, R_MERGED, row_rewards
+
+    n = 3
+    v = np.full(n, 10.0)
+    a = np.zeros(n)
+    out = np.zeros(n)
+    row_rewards(v, a, a.copy(), np.array([False, False, True]), np.array([True, True, False]),
+                np.array([True, False, True]), np.array([False, False, True]),
+                np.array([False, True, False]), np.zeros(n, dtype=bool),
+                np.array([50.0, 100.0, 30.0]), 100.0, False, out)
+    assert out.tolist() == pytest.approx([0.1 + R_MERGED, 0.1 + R_MERGE_FAILED,
+                                          0.1 + R_COLLISION])
+    # a Table II merge failure: the row's flag set this step, the unmerged AV at the end
+    row_rewards(v, a, a.copy(), np.zeros(n, dtype=bool), np.array([True, False, False]),
+                np.array([False, True, True]), np.array([False, True, True]),
+                np.zeros(n, dtype=bool), np.zeros(n, dtype=bool),
+                np.array([100.0, 30.0, 20.0]), 100.0, True, out)
+    assert out.tolist() == pytest.approx([0.1 + R_MERGE_FAILED, 0.1, 0.1])

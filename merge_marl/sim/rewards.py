@@ -56,13 +56,3 @@ def row_rewards(v, a, a_before, crashed, ramp, merged, merged_before, forced, fo
         failed = ramp[i] and ((forced[i] and not forced_before[i]) or (
             new_failure and not merged[i] and s[i] >= conv_length))
         out[i] = vehicle_reward(v[i], a[i], a_before[i], crashed[i], newly, failed)
-
-
-@njit(cache=True)
-def slot_rewards(v, a, a_before, crashed, newly_merged, merge_failed, out):
-    """:func:`vehicle_reward` of every slot of one row into ``out`` (the PettingZoo env's
-    per-agent rewards): ``newly_merged`` / ``merge_failed`` ``(N,)`` are the ramp vehicles'
-    (AVs' and human ramp drivers') merge terms this step (False for main-road vehicles)."""
-    for i in range(v.shape[0]):
-        out[i] = vehicle_reward(v[i], a[i], a_before[i], crashed[i], newly_merged[i],
-                                merge_failed[i])
