@@ -147,6 +147,7 @@ class MergeParallelEnv(ParallelEnv):
         self._slot = {a: i for i, a in enumerate(vehicles)}
         self._kind = np.array([_KIND_CODE[agent_kind(a)] for a in vehicles], dtype=np.int64)
         self._is_ramp = (self._kind != KIND_MV).tolist()
+        self._ramp_slots = [i for i, r in enumerate(self._is_ramp) if r]
         agents = [a for a in vehicles if agent_kind(a) in self.controlled]
         if not agents:
             raise ValueError(f"scenario '{self.scenario.name}' has no vehicle of the "
@@ -197,7 +198,7 @@ class MergeParallelEnv(ParallelEnv):
         self._seed = seed
         self.instance = self._sampled.sample(self._rng)
         self.world = World.empty(1, self.n_slots)
-        self._roster_key: tuple[str, ...] | None = None
+        self._roster_key: list[str] | None = None
         self._drivers: dict[str, Any] = {}
         self._clipped = dict.fromkeys(self.possible_agents, 0)
         self.av_decision = {}
@@ -209,7 +210,7 @@ class MergeParallelEnv(ParallelEnv):
             for agent in self._live:
                 self._new_driver(agent)
         self.world.refresh_neighbours()
-        self.agents = [a for a in self._live if agent_kind(a) in self.controlled]
+        self._set_live(self._live)
         self._observe(self._live)
         while not self.agents:  # no agent on the road yet: traffic runs on alone
             if self._advance(*self._validated_actions({}))[3]:
@@ -229,7 +230,8 @@ class MergeParallelEnv(ParallelEnv):
         accel, lateral = self._validated_actions(actions)  # raises before any state change
         before = list(self.agents)
         _, exited, entered, over = self._advance(accel, lateral)
-        obs = {a: self._all_obs[a] for a in before}
+        every = len(self._all_obs) == len(before)  # every observed vehicle is an agent
+        obs = self._all_obs if every else {a: self._all_obs[a] for a in before}
         values = self._reward_buf.tolist()
         rewards = {a: values[self._slot[a]] for a in before}
         while not over and not self.agents:  # no agent on the road: traffic runs on alone
@@ -238,13 +240,17 @@ class MergeParallelEnv(ParallelEnv):
             entered += [a for a in more if agent_kind(a) in self.controlled]
         new = [a for a in entered if agent_kind(a) in self.controlled]
         reported = before + new
-        obs.update((a, self._all_obs[a]) for a in new)
+        if new:
+            obs = {**obs, **{a: self._all_obs[a] for a in new}}
         infos = self._infos(obs, exited)
-        terminated = bool(self.world.done()[0])
+        w = self.world
+        terminated = bool(w.collided[0]) or bool(w.merge_failed[0])
         truncated = over and not terminated
-        gone = set(exited)
-        terminations = {a: terminated or a in gone for a in reported}
-        truncations = {a: truncated and not terminations[a] for a in reported}
+        terminations = dict.fromkeys(reported, terminated)
+        truncations = dict.fromkeys(reported, truncated)
+        for a in exited:  # left at the exit: terminated, not truncated
+            if a in terminations:
+                terminations[a], truncations[a] = True, False
         for a in entered:
             rewards.setdefault(a, 0.0)
         if self.render_mode == "human":
@@ -259,9 +265,10 @@ class MergeParallelEnv(ParallelEnv):
         w = self.world
         a_before = w.a[0].copy()
         merged_before = w.merged[0].copy()
-        forced_before = w.forced_stop[0].copy()
+        # no forced stop outside the inflow family: the flags after stand for before
+        forced_before = w.forced_stop[0].copy() if self.inflow else w.forced_stop[0]
         failed_before = bool(w.merge_failed[0])
-        w.step(accel, lateral)
+        w.step(accel, lateral, checked=False)  # the action buffers are (1, N) float64
         row_rewards(w.v[0], w.a[0], a_before, w.crashed[0], w.ramp[0], w.merged[0],
                     merged_before, w.forced_stop[0], forced_before, w.s[0],
                     float(w.conv_length[0]), bool(w.merge_failed[0]) and not failed_before,
@@ -270,7 +277,8 @@ class MergeParallelEnv(ParallelEnv):
         exited = ([a for a in stepped if w.exited[0, self._slot[a]]]
                   if self.inflow and w.exited[0].any() else [])
         entered = self._enter_arrivals() if self.inflow else []
-        over = bool(w.done()[0]) or int(w.step_count[0]) >= self.horizon
+        over = (bool(w.collided[0]) or bool(w.merge_failed[0])
+                or int(w.step_count[0]) >= self.horizon)
         if over:
             self._set_live([])
         elif exited or entered:
@@ -278,13 +286,15 @@ class MergeParallelEnv(ParallelEnv):
             self._set_live(sorted((a for a in stepped + entered if a not in gone),
                                   key=self._slot.__getitem__))
         # the agents' (the leaving ones' last) and the built-in drivers' observations
-        self._observe(stepped + [a for a in entered if a not in stepped])
+        self._observe(stepped + [a for a in entered if a not in stepped] if entered
+                      else stepped)
         return stepped, exited, entered, over
 
     def _set_live(self, live: list[str]) -> None:
         """The vehicles on the road (slot order) and, of them, the agents."""
         self._live = live
         self.agents = [a for a in live if agent_kind(a) in self.controlled]
+        self._agent_set = frozenset(self.agents)
 
     # ------------------------------------------------------------------ traffic
     def _start_inflow(self) -> None:
@@ -371,7 +381,7 @@ class MergeParallelEnv(ParallelEnv):
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict keyed by agent id, got "
                              f"{type(actions).__name__}")
-        live = set(self.agents)
+        live = self._agent_set
         unknown = [a for a in actions if a not in live]
         if unknown:
             raise ValueError(f"unknown agent key(s) {unknown} in actions; live agents: "
@@ -380,11 +390,10 @@ class MergeParallelEnv(ParallelEnv):
         if missing:
             raise ValueError(f"missing action for agent(s) {missing}")
         # one flat vector [accelerations per slot, lateral speeds per slot], checked and
-        # clipped in one call; inactive slots stay 0
+        # clipped in one call (an inactive slot's entries are finite and ignored by the core)
         buf = self._act_buf
-        buf[:] = 0.0
         self._fill(buf, actions, self.agents)
-        drivers = [a for a in self._live if a in self._drivers]
+        drivers = [a for a in self._live if a in self._drivers] if self._drivers else ()
         if drivers:
             if not np.isfinite(buf).all():  # name the agent before a built-in driver moves on
                 self._raise_not_finite(actions, buf)
@@ -416,7 +425,7 @@ class MergeParallelEnv(ParallelEnv):
         for agent in agents:
             values = _as_floats(agent, actions[agent])
             i = self._slot[agent]
-            dim = 1 if self._kind[i] == KIND_MV else 2
+            dim = 2 if self._is_ramp[i] else 1
             if len(values) != dim:
                 raise ValueError(f"action for agent {agent!r} must have {dim} "
                                  f"value(s), got {len(values)}")
@@ -435,14 +444,14 @@ class MergeParallelEnv(ParallelEnv):
         """Compute the observations of ``vehicles`` into ``_all_obs`` (the agents' and the
         built-in drivers'; a vehicle that has left gets its last one)."""
         w = self.world
-        key = tuple(vehicles)
-        if key != self._roster_key:  # who is observed changed: recompute the slot lists
+        if vehicles is not self._roster_key and (  # who is observed changed: the slot lists
+                self._roster_key is None or vehicles != self._roster_key):
             slots = [self._slot[a] for a in vehicles]
             kinds = [int(self._kind[i]) for i in slots]
             mvs = [(a, i) for a, i, k in zip(vehicles, slots, kinds, strict=True) if k == KIND_MV]
             ramp = [a for a, k in zip(vehicles, kinds, strict=True) if k != KIND_MV]
             egos = np.array([[self._slot[a] for a in ramp]], dtype=np.int64)
-            self._roster_key, self._roster = key, (mvs, ramp, egos)
+            self._roster_key, self._roster = vehicles, (mvs, ramp, egos)
         mvs, ramp, egos = self._roster
         obs: dict[str, np.ndarray] = {}
         if mvs:
@@ -459,22 +468,25 @@ class MergeParallelEnv(ParallelEnv):
         w = self.world
         merged = w.merged[0].tolist()
         forced = w.forced_stop[0].tolist()
-        seen = w.active[0] | w.exited[0]
-        all_merged = bool((w.merged[0] | ~(w.ramp[0] & seen)).all())
-        events = {"collision": bool(w.collided[0]), "merge_failed": bool(w.merge_failed[0]),
-                  "step": int(w.step_count[0]), "all_merged": all_merged}
-        gone = set(exited)
+        seen = (w.active[0] | w.exited[0]).tolist() if self.inflow else None
+        # every ramp vehicle on the road or gone has merged (Table II: every slot is on it)
+        all_merged = all(merged[i] for i in self._ramp_slots if seen is None or seen[i])
+        base = {"collision": bool(w.collided[0]), "merge_failed": bool(w.merge_failed[0]),
+                "step": int(w.step_count[0]), "all_merged": all_merged, "exited": False,
+                "merged": all_merged}
         out = {}
         for a in obs:
             i = self._slot[a]
-            info = {"view": ObsView(a, obs[a]), "clipped": self._clipped[a], **events,
-                    "exited": a in gone}
+            info = base.copy()
+            info["view"] = ObsView(a, obs[a])
+            info["clipped"] = self._clipped[a]
             if self._is_ramp[i]:
                 info["merged"] = merged[i]
                 info["forced_stop"] = forced[i]
-            else:
-                info["merged"] = all_merged
             out[a] = info
+        for a in exited:
+            if a in out:
+                out[a]["exited"] = True
         return out
 
     def state(self) -> np.ndarray:

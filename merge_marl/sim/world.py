@@ -193,15 +193,20 @@ class World:
         return self.collided | self.merge_failed
 
     # ------------------------------------------------------------------ dynamics
-    def step(self, accel: np.ndarray, lateral_speed: np.ndarray) -> None:
+    def step(self, accel: np.ndarray, lateral_speed: np.ndarray, *, checked: bool = True) -> None:
         """Advance every row by one step ``TS``, updating the arrays in place.
 
         ``accel`` ``(B, N)`` longitudinal accelerations (m/s^2; entries for inactive slots are
         ignored), ``lateral_speed`` ``(B, N)`` lateral speeds (m/s; read for ramp vehicles only)
         or ``(B,)``, the lateral speed of slot 0 (the Table II AV). Values are clipped to the
         physical bounds here; callers that must report clipping do so before calling.
-        The loops are compiled (:mod:`merge_marl.sim.kernels`).
+        The loops are compiled (:mod:`merge_marl.sim.kernels`). ``checked=False`` skips the
+        conversions and shape checks for a caller that passes C-contiguous float64 ``(B, N)``
+        arrays (the PettingZoo env's hot path).
         """
+        if not checked:
+            self._kernel_step(accel, lateral_speed)
+            return
         accel = np.ascontiguousarray(accel, dtype=np.float64)
         lateral_speed = np.asarray(lateral_speed, dtype=np.float64)
         if lateral_speed.shape == self.s.shape[:1]:
@@ -212,9 +217,11 @@ class World:
             raise ValueError(f"accel must have shape {self.s.shape} and lateral_speed "
                              f"{self.s.shape} or {self.s.shape[:1]}, got {accel.shape} and "
                              f"{lateral_speed.shape}")
+        self._kernel_step(accel, np.ascontiguousarray(lateral_speed))
+
+    def _kernel_step(self, accel: np.ndarray, lateral_speed: np.ndarray) -> None:
         kernels.step(self.s, self.v, self.a, self.y, self.vy, self.active, self.ramp,
                      self.merged, self.merge_step, self.forced_stop, self.exited, self.crashed,
                      self.leader, self.follower, self.ramp_leader, self.ramp_follower,
                      self.step_count, self.conv_length, self.exit_s, self.wait_at_end,
-                     self.collided, self.merge_failed, accel,
-                     np.ascontiguousarray(lateral_speed))
+                     self.collided, self.merge_failed, accel, lateral_speed)
