@@ -333,6 +333,7 @@ class MergeVectorEnv(VectorEnv):
         self.instances = [None] * self.num_envs  # type: ignore[list-item]
         insts = self._sample(range(self.num_envs))
         self.world = World.from_instances(insts, n_slots=self.n_slots)
+        self._lateral = np.zeros((self.num_envs, self.n_slots))
         self._headway, self._omega, self._horizon = self._per_env(insts)
         self._clipped = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
@@ -400,7 +401,8 @@ class MergeVectorEnv(VectorEnv):
                 accel[lo:hi, 1:] = applied.astype(np.float32)  # the policy's float32 action
         a_av_before = w.a[:, 0].copy()  # World.step may update in place
         merged_before = w.merged[:, 0].copy()
-        w.step(accel, act[:, 1])
+        self._lateral[:, 0] = act[:, 1]  # the AV's lateral speed; MV slots stay 0
+        w.step(accel, self._lateral, checked=False)
 
         resetting = self._autoreset
         reward = np.empty(self.num_envs)
