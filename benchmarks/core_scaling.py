@@ -3,9 +3,9 @@
     .venv/bin/python benchmarks/core_scaling.py                 # N = 1, 2, 5, 10, 15, 20 MVs
     .venv/bin/python benchmarks/core_scaling.py --quick         # smoke size
 
-The inflow presets keep 30 or more vehicles on the road at once and size the batched core at
-about 100 slots (``merge_marl.sim.inflow.road_capacity``), while a scenario is capped at 20 MVs
-today. This measures the existing core on a fixed platoon of ``N`` MVs (30 m apart at 10 m/s,
+The inflow presets size the batched core at 43 slots, one per vehicle of the episode
+(``merge_marl.sim.inflow.road_capacity``; 12 on the road at a time on average), while a Table II
+scenario is capped at 20 MVs. This measures the core on a fixed platoon of ``N`` MVs (30 m apart at 10 m/s,
 headway 1.5 s, the AV holding its speed on the ramp) for growing ``N``:
 
 * the PettingZoo parallel env (``B = 1``; every MV an agent with its built-in IDM policy
@@ -104,7 +104,7 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=256)
     parser.add_argument("--seconds", type=float, default=2.0)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--capacity", type=int, default=101,
+    parser.add_argument("--capacity", type=int, default=43,
                         help="slots to extrapolate to (inflow presets' road_capacity)")
     parser.add_argument("--quick", action="store_true", help="N = 1, 5; 0.3 s, 1 repeat")
     parser.add_argument("--out", type=Path, default=Path("results/core_scaling.json"))
