@@ -4,9 +4,9 @@
     .venv/bin/python benchmarks/core_scaling.py --quick         # smoke size
 
 The inflow presets size the batched core at 43 slots, one per vehicle of the episode
-(``merge_marl.sim.inflow.road_capacity``; 12 on the road at a time on average), while a Table II
-scenario is capped at 20 MVs. This measures the core on a fixed platoon of ``N`` MVs (30 m apart at 10 m/s,
-headway 1.5 s, the AV holding its speed on the ramp) for growing ``N``:
+(``merge_marl.sim.inflow.road_capacity``; 12 on the road at a time on average), while a
+Table II scenario is capped at 20 MVs. This measures the core on a fixed platoon of ``N`` MVs
+(30 m apart at 10 m/s, headway 1.5 s, the AV holding its speed on the ramp) for growing ``N``:
 
 * the PettingZoo parallel env (``B = 1``; every MV an agent with its built-in IDM policy
   stepped by the caller, as in the first release), in microseconds per env step;
