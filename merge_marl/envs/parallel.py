@@ -168,6 +168,12 @@ class MergeParallelEnv(ParallelEnv):
         self._reward_buf = np.zeros(n)
         self._no_merge = np.zeros(n, dtype=bool)
 
+    @property
+    def vehicles(self) -> list[str]:
+        """Every vehicle of an episode by agent id, in slot order (the world's columns; a
+        superset of ``possible_agents`` when ``controlled`` leaves some kinds out)."""
+        return list(self._vehicles)
+
     # ------------------------------------------------------------------ spaces
     # Spaces are seeded at creation with the agent's index in possible_agents: an agent that
     # joins mid-episode samples the same actions in two envs (PettingZoo's seed test seeds

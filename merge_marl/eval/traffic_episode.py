@@ -56,6 +56,7 @@ def run_traffic_episode(scenario: Any, av_policy: str | Policy | type, seed: int
     :func:`traffic_metrics`). ``av_policy``: a registered name or a class (one instance per
     AV, built with ``av_kwargs``); ``overrides`` go to the env (scenario fields, ``max_cycles``,
     ``render_mode``); ``on_step(env)`` is called after the reset and after every step."""
+    env = parallel_env(scenario, **overrides)
     av_kwargs = dict(av_kwargs or {})
     if av_kwargs:
         if not isinstance(av_policy, str | type):
@@ -64,14 +65,13 @@ def run_traffic_episode(scenario: Any, av_policy: str | Policy | type, seed: int
         base = get_factory(av_policy) if isinstance(av_policy, str) else av_policy
         new_av = lambda: base(**av_kwargs)  # noqa: E731
     else:
-        new_av = av_factory(av_policy, n_av=2)  # an instance cannot drive several AVs
+        new_av = av_factory(av_policy, env.scenario.n_av)  # an instance drives one AV only
     new_mv = mv_factory(mv_policy, dict(mv_kwargs or {}))
     new_hv = hv_factory(hv_policy)
 
-    env = parallel_env(scenario, **overrides)
     obs, _ = env.reset(seed=seed)
     inst, w = env.instance, env.world
-    vehicles = list(env._vehicles)
+    vehicles = list(env.vehicles)
     arr = inst.arrivals
     hv_arrival = np.flatnonzero(~arr.ramp_is_av)
     drivers: dict[str, Policy] = {}
