@@ -257,7 +257,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="AV policies; the first is the reference of the paired differences "
                         "(default: all registered AV policies, egt first)")
     p.add_argument("--scenarios", nargs="+", metavar="NAME", default=["S1"],
-                   help="scenario presets (S1 S2 S3 random) or .toml/.json files")
+                   help="scenario presets (S1 S2 S3 random inflow-10 inflow-25 inflow-33 "
+                        "inflow-100) or .toml/.json files")
     p.add_argument("--seeds", type=int, default=20, metavar="N", help="seeds per policy")
     p.add_argument("--out", default="results", metavar="DIR", help="output directory")
     p.add_argument("--no-figures", action="store_true", help="skip DIR/figures/")
