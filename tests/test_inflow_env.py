@@ -281,3 +281,18 @@ def test_entries_are_never_into_an_unsafe_gap():
             assert a >= -p.a_max - 1e-9, (seed, agent, k, gap)
             checked += 1
     assert checked > 100
+
+
+def test_max_cycles_sizes_the_pool_between_episodes_only():
+    env = merge_marl.parallel_env("inflow-25")
+    assert len(env.possible_agents) == 43
+    env.max_cycles = 4  # 0.4 s: only the initial road can take part
+    assert env.possible_agents == [f"mv_{k}" for k in range(10)]
+    env.max_cycles = None
+    assert len(env.possible_agents) == 43
+    env.reset(seed=0)
+    with pytest.raises(RuntimeError, match="between episodes"):
+        env.max_cycles = 100
+    with pytest.raises(ValueError, match="unknown agent"):
+        env.step({**{a: np.zeros(env.action_space(a).shape, np.float32) for a in env.agents},
+                  "hv_7": np.zeros(2, np.float32)})  # not on the road yet

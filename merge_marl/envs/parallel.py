@@ -133,6 +133,9 @@ class MergeParallelEnv(ParallelEnv):
         if value is not None and (isinstance(value, bool) or not isinstance(value, int)
                                   or value < 1):
             raise ValueError(f"max_cycles must be a positive integer or None, got {value!r}")
+        if self.inflow and getattr(self, "agents", None):
+            raise RuntimeError("max_cycles sizes an inflow env's pool: set it between episodes "
+                               "(before reset), not while agents are on the road")
         self._max_cycles = steps if value is None else value
         self.horizon = min(self._max_cycles, steps)
         if self.inflow:
