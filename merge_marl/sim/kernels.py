@@ -162,25 +162,16 @@ def _neighbour_fields(out, k, s, v, a, b, j):
 
 
 @njit(cache=True)
-def challenger(s, v, active, ramp, merged, b, i, v_min, ahead_only=False):
-    """The ramp vehicle main-road vehicle ``i`` of row ``b`` reacts to (-1: none), by motion and
-    signal only. Among the signalling (active, unmerged) ramp vehicles, with arrival times at
-    their conflict points at current speeds (floored at ``v_min``), as the MV model projects
-    them: the latest one to arrive before the MV (directly ahead of it in arrival order); if
-    none arrives before it, the first to arrive after it. With no signalling ramp vehicle, the
-    merged ramp vehicle nearest to it (its signal off). With one ramp vehicle, that vehicle.
-    ``ahead_only``: only the one arriving before it (-1 if none): a merged ramp vehicle's
-    challenger, the one that would cut in ahead of it."""
-    N = s.shape[1]
+def _challenger_of(s, v, merged, b, i, cands, n_cands, v_min, ahead_only):
+    """:func:`challenger` over the row's ramp vehicles ``cands[:n_cands]`` (active ones)."""
     best_before, t_before = -1, -math.inf
     best_after, t_after = -1, math.inf
     nearest, d_near = -1, math.inf
-    for c in range(N):
-        if not (active[b, c] and ramp[b, c]):
-            continue
+    for q in range(n_cands):
+        c = cands[q]
         if merged[b, c]:
             d = abs(s[b, c] - s[b, i])
-            if d < d_near:
+            if d < d_near and c != i:
                 nearest, d_near = c, d
             continue
         conflict = games.conflict_point(s[b, c])
@@ -199,11 +190,40 @@ def challenger(s, v, active, ramp, merged, b, i, v_min, ahead_only=False):
 
 
 @njit(cache=True)
+def _ramp_candidates(active, ramp, b, out):
+    """Write row ``b``'s active ramp vehicles into ``out``; return how many."""
+    n = 0
+    for c in range(active.shape[1]):
+        if active[b, c] and ramp[b, c]:
+            out[n] = c
+            n += 1
+    return n
+
+
+@njit(cache=True)
+def challenger(s, v, active, ramp, merged, b, i, v_min, ahead_only=False):
+    """The ramp vehicle main-road vehicle ``i`` of row ``b`` reacts to (-1: none), by motion and
+    signal only. Among the signalling (active, unmerged) ramp vehicles, with arrival times at
+    their conflict points at current speeds (floored at ``v_min``), as the MV model projects
+    them: the latest one to arrive before the MV (directly ahead of it in arrival order); if
+    none arrives before it, the first to arrive after it. With no signalling ramp vehicle, the
+    merged ramp vehicle nearest to it (its signal off). With one ramp vehicle, that vehicle.
+    ``ahead_only``: only the one arriving before it (-1 if none): a merged ramp vehicle's
+    challenger, the one that would cut in ahead of it."""
+    cands = np.empty(s.shape[1], dtype=np.int64)
+    n = _ramp_candidates(active, ramp, b, cands)
+    return _challenger_of(s, v, merged, b, i, cands, n, v_min, ahead_only)
+
+
+@njit(cache=True)
 def mv_observations(s, v, a, y, active, ramp, merged, leader, follower, v_min, out):
     """Fill ``out`` ``(B, N, 17)`` with the MV observation of every main-road slot (ramp slots:
-    zeros). The "AV" fields are those of the vehicle's :func:`challenger`."""
+    zeros). The "AV" fields are those of the vehicle's :func:`challenger` (zeros for a vehicle
+    not on the road: one that has left keeps its own last state, with no neighbours)."""
     B, N = s.shape
+    cands = np.empty(N, dtype=np.int64)
     for b in range(B):
+        n = _ramp_candidates(active, ramp, b, cands)
         for i in range(N):
             o = out[b, i]
             if ramp[b, i]:
@@ -214,7 +234,8 @@ def mv_observations(s, v, a, y, active, ramp, merged, leader, follower, v_min, o
             o[2] = a[b, i]
             _neighbour_fields(o, 3, s, v, a, b, leader[b, i])
             _neighbour_fields(o, 7, s, v, a, b, follower[b, i])
-            c = challenger(s, v, active, ramp, merged, b, i, v_min) if active[b, i] else -1
+            c = _challenger_of(s, v, merged, b, i, cands, n, v_min, False) if active[b, i] \
+                else -1
             if c >= 0:
                 signal = 0.0 if merged[b, c] else 1.0
                 o[11] = s[b, c]
