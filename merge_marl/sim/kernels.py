@@ -261,6 +261,7 @@ def av_observations(s, v, a, y, active, ramp, merged, kind, number, ramp_leader,
     order = np.empty(N, dtype=np.int64)
     dist = np.empty(N, dtype=np.float64)
     lane = np.empty(N, dtype=np.bool_)
+    cands = np.empty(N, dtype=np.int64)
     for b in range(B):
         for e in range(egos.shape[1]):
             o = out[b, e]
@@ -275,8 +276,9 @@ def av_observations(s, v, a, y, active, ramp, merged, kind, number, ramp_leader,
             o[4] = conv_length[b] - s[b, g]
             o[5] = 1.0 if merged[b, g] else 0.0
             if merged[b, g]:  # its challenger: the signalling ramp vehicle cutting in ahead
+                n_c = _ramp_candidates(active, ramp, b, cands)
                 _neighbour_fields(o, 6, s, v, a, b,
-                                  challenger(s, v, active, ramp, merged, b, g, v_min, True))
+                                  _challenger_of(s, v, merged, b, g, cands, n_c, v_min, True))
             else:
                 _neighbour_fields(o, 6, s, v, a, b, ramp_leader[b, g])
             for i in range(N):
