@@ -131,6 +131,15 @@ def policy_info(name: str) -> dict[str, str]:
             "source": policy_source(name)}
 
 
+def policy_name(spec: Any) -> str:
+    """The name a policy is recorded under: a registered name as given, else the class's
+    ``name`` attribute or the class name (of a class or of an instance)."""
+    if isinstance(spec, str):
+        return spec
+    cls = spec if isinstance(spec, type) else type(spec)
+    return getattr(cls, "name", None) or cls.__name__
+
+
 def make_policy(name: str | Policy, **kwargs: Any) -> Policy:
     """Build the policy registered under ``name`` with ``kwargs`` (an instance passes through)."""
     if not isinstance(name, str):

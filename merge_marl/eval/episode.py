@@ -20,15 +20,8 @@ from merge_marl.envs.drivers import mv_factory
 from merge_marl.envs.parallel import parallel_env
 from merge_marl.eval import metrics
 from merge_marl.eval.trajectory import Episode, Recorder
-from merge_marl.registry import Policy, make_policy
+from merge_marl.registry import Policy, make_policy, policy_name
 from merge_marl.sim.scenario import AnyScenario
-
-
-def _policy_name(spec: Any) -> str:
-    if isinstance(spec, str):
-        return spec
-    cls = spec if isinstance(spec, type) else type(spec)
-    return getattr(cls, "name", None) or cls.__name__
 
 
 def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, seed: int | None,
@@ -107,6 +100,6 @@ def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, see
     omega = [float(getattr(p, "omega", w)) for p, w in zip(mvs.values(), inst.omega, strict=True)]
     traj = recorder.finish(env.world, scenario=inst.name, seed=seed, omega_true=omega,
                            headway=inst.headway, conv_length=inst.conv_length,
-                           av_policy=_policy_name(av_policy), mv_policy=_policy_name(mv_policy))
+                           av_policy=policy_name(av_policy), mv_policy=policy_name(mv_policy))
     env.close()
     return Episode(trajectory=traj, metrics=metrics.compute(traj))

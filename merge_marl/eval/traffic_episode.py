@@ -35,16 +35,9 @@ from merge_marl.envs.drivers import agent_kind, av_factory, hv_factory, mv_facto
 from merge_marl.envs.parallel import parallel_env
 from merge_marl.eval import metrics, traffic
 from merge_marl.eval.trajectory import Episode, Trajectory, encode_decision, step_times
-from merge_marl.registry import Policy
+from merge_marl.registry import Policy, policy_name
 
 NAN = float("nan")
-
-
-def _name(spec: Any) -> str:
-    if isinstance(spec, str):
-        return spec
-    cls = spec if isinstance(spec, type) else type(spec)
-    return getattr(cls, "name", None) or cls.__name__
 
 
 def run_traffic_episode(scenario: Any, av_policy: str | Policy | type, seed: int | None,
@@ -170,7 +163,7 @@ def run_traffic_episode(scenario: Any, av_policy: str | Policy | type, seed: int
         decision_table=list(table), decision_index=np.array(index + [0] * pad, np.int32),
         decision_ms=np.array(ms + [NAN] * pad), scenario=inst.name, seed=seed,
         omega_true=inst.omega, headway=inst.headway, conv_length=inst.conv_length,
-        av_policy=_name(av_policy), mv_policy=_name(mv_policy), extra=extra)
+        av_policy=policy_name(av_policy), mv_policy=policy_name(mv_policy), extra=extra)
     env.close()
     return Episode(trajectory=traj, metrics=traffic_metrics(traj))
 

@@ -111,10 +111,8 @@ def check_driver_fields(sc: Any) -> None:
     ``mv_rule``, ``response_lag``, ``mv_ease_off_gap`` (m, in [0, 10]), ``mv_ease_off_decel``
     (m/s^2 > 0, or None) and ``mv_anticipation`` (bool); a ``ScenarioError`` naming the
     field and the value."""
-    from merge_marl.sim.errors import ScenarioError
-
-    def finite(x: Any) -> bool:
-        return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+    from merge_marl.sim.errors import ScenarioError, check_field
+    from merge_marl.sim.errors import finite_number as finite
 
     try:
         check_reaction_delay(sc.reaction_delay, "scenario field 'reaction_delay'")
@@ -131,6 +129,4 @@ def check_driver_fields(sc: Any) -> None:
         ("mv_anticipation", isinstance(sc.mv_anticipation, bool), "must be true or false"),
     )
     for name, ok, requirement in problems:
-        if not ok:
-            raise ScenarioError(f"scenario field '{name}' {requirement}, got "
-                                f"{getattr(sc, name)!r}")
+        check_field(ok, name, getattr(sc, name), requirement)

@@ -36,12 +36,13 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, fields
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from merge_marl.sim import road
-from merge_marl.sim.errors import ScenarioError
+from merge_marl.sim.errors import check_field as _check
+from merge_marl.sim.errors import finite_number as _finite
 
 if TYPE_CHECKING:  # idm imports Numba: loaded lazily, inside the functions that need it
     from merge_marl.sim.idm import IDMParams
@@ -58,15 +59,6 @@ EXIT_LENGTH: float = 250.0
 #: Longest accepted road extent (m) and episode (s, as for the Table II scenarios).
 MAX_LENGTH: float = 5000.0
 MAX_DURATION: float = 600.0
-
-
-def _check(cond: bool, name: str, value: Any, requirement: str) -> None:
-    if not cond:
-        raise ScenarioError(f"scenario field '{name}' {requirement}, got {value!r}")
-
-
-def _finite(x: Any) -> bool:
-    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -32,6 +31,8 @@ import numpy as np
 
 from merge_marl.sim import human, road
 from merge_marl.sim.errors import ScenarioError
+from merge_marl.sim.errors import check_field as _check
+from merge_marl.sim.errors import finite_number as _finite
 from merge_marl.sim.human import omega_from_headway
 
 
@@ -61,15 +62,6 @@ class ScenarioInstance:
     @property
     def n_mv(self) -> int:
         return len(self.headway)
-
-
-def _check(cond: bool, field_name: str, value: Any, requirement: str) -> None:
-    if not cond:
-        raise ScenarioError(f"scenario field '{field_name}' {requirement}, got {value!r}")
-
-
-def _finite(x: Any) -> bool:
-    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
 
 
 #: Most AVs a Table II / random scenario may put on the ramp, and their spacing (m, centre to
