@@ -315,3 +315,15 @@ def test_inflow_scenario_files_and_presets():
                        "av_share": 0.0, "name": "inflow-0"})
     assert sc.n_av == 0 and sc.pool == (35, 8) and sc.agents()[-1] == "hv_7"
     assert [get_scenario(n).n_av for n in INFLOW_SCENARIOS] == [1, 2, 3, 8]
+
+
+def test_ramp_agents_name_the_arrivals_in_order():
+    from merge_marl.sim.scenario import get_scenario
+
+    inst = get_scenario("inflow-33").sample(np.random.default_rng(4))
+    names = inst.ramp_agents
+    is_av = inst.arrivals.ramp_is_av.tolist()
+    assert [n.startswith("av_") for n in names] == is_av
+    assert [n for n in names if n.startswith("av_")] == ["av_0", "av_1", "av_2"]
+    assert [n for n in names if n.startswith("hv_")] == [f"hv_{j}" for j in range(5)]
+    assert all(inst.ramp_arrival(n) == k for k, n in enumerate(names))

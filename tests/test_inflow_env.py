@@ -98,16 +98,9 @@ class _Drivers:
         self.new_mv, self.new_hv = mv_factory("idm", {}), hv_factory("ramp-idm")
 
     def _new(self, agent):
-        inst = self.env.instance
-        kind, k = agent.split("_")
-        k = int(k)
-        if kind == "mv":
-            return self.new_mv(float(inst.headway[k]), inst)
-        if kind == "av":
-            return merge_marl.make_policy("pgame")
-        j = int(np.flatnonzero(~inst.arrivals.ramp_is_av)[k])
-        return self.new_hv(float(inst.arrivals.ramp_headway[j]), float(inst.critical_lead[j]),
-                           float(inst.critical_lag[j]), inst)
+        from merge_marl.envs.drivers import build_driver
+        return build_driver(agent, self.env.instance, lambda: merge_marl.make_policy("pgame"),
+                            self.new_mv, self.new_hv)
 
     def __call__(self, obs):
         for a in self.env.agents:
@@ -272,10 +265,7 @@ def test_entries_are_never_into_an_unsafe_gap():
             if not ahead:
                 continue
             j = min(ahead, key=lambda j: tr.s[k, j])
-            T = heads[col] if agent.startswith("mv_") else ramp_T[
-                int(np.flatnonzero(~inst.arrivals.ramp_is_av)[int(agent[3:])])
-                if agent.startswith("hv_") else
-                int(np.flatnonzero(inst.arrivals.ramp_is_av)[int(agent[3:])])]
+            T = heads[col] if agent.startswith("mv_") else ramp_T[inst.ramp_arrival(agent)]
             gap = tr.s[k, j] - tr.s[k, col] - road.VEHICLE_LENGTH
             a = idm.idm_acceleration(tr.v[k, col], gap, tr.v[k, col] - tr.v[k, j], T, p)
             assert a >= -p.a_max - 1e-9, (seed, agent, k, gap)

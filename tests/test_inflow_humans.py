@@ -35,9 +35,8 @@ def missed_gaps(traj, inst) -> list[tuple[str, int]]:
     start its lateral move in the next step."""
     delay = round(REACTION_DELAY / road.TS)
     out = []
-    humans = np.flatnonzero(~inst.arrivals.ramp_is_av)
-    for k_hv, j in enumerate(humans):
-        agent = f"hv_{k_hv}"
+    for agent in (a for a in inst.ramp_agents if a.startswith("hv_")):
+        j = inst.ramp_arrival(agent)
         col = traj.index(agent)
         crit = CriticalGap(inst.critical_lead[j] / MARGIN, inst.critical_lag[j] / MARGIN)
         rows = np.flatnonzero(np.isfinite(traj.s[:, col]))

@@ -73,6 +73,22 @@ def hv_factory(hv_policy: str | Callable[..., Policy]) -> Callable[..., Policy]:
     return new
 
 
+def build_driver(agent: str, instance: Any, new_av: Callable[[], Policy],
+                 new_mv: Callable[[float, Any], Policy],
+                 new_hv: Callable[..., Policy]) -> Policy:
+    """The driver of vehicle ``agent`` in ``instance`` from the factories above: an MV with its
+    headway, an AV, a human ramp driver with its headway and critical gaps (its arrival's,
+    ``InflowInstance.ramp_arrival``). Not reset."""
+    kind, number = agent_kind(agent), int(agent.split("_", 1)[1])
+    if kind == "mv":
+        return new_mv(float(instance.headway[number]), instance)
+    if kind == "av":
+        return new_av()
+    k = instance.ramp_arrival(agent)
+    return new_hv(float(instance.arrivals.ramp_headway[k]), float(instance.critical_lead[k]),
+                  float(instance.critical_lag[k]), instance)
+
+
 def av_factory(av_policy: str | type | Policy, n_av: int) -> Callable[[], Policy]:
     """``new()``: one AV driver per call. A registered name or a class gives a new instance
     each call; an instance can drive one AV only (``ValueError`` when ``n_av > 1``)."""

@@ -26,6 +26,7 @@ from merge_marl.envs.drivers import (
     KINDS,
     agent_kind,
     av_factory,
+    build_driver,
     check_controlled,
     hv_factory,
     mv_factory,
@@ -317,14 +318,8 @@ class MergeParallelEnv(ParallelEnv):
         for agent in self._live:
             self._new_driver(agent)
         arr = inst.arrivals
-        n_main = n0 + arr.n_main
         self._main_queue = [(float(t), n0 + k) for k, t in enumerate(arr.main_times)]
-        # ramp arrival k's slot holds av_j or hv_j: the pool lists AVs before human drivers
-        n_av = int(arr.ramp_is_av.sum())
-        av_rank = np.cumsum(arr.ramp_is_av) - 1
-        hv_rank = np.cumsum(~arr.ramp_is_av) - 1
-        self._ramp_slot = [n_main + (int(av_rank[k]) if arr.ramp_is_av[k]
-                                     else n_av + int(hv_rank[k])) for k in range(arr.n_ramp)]
+        self._ramp_slot = [self._slot[a] for a in inst.ramp_agents]  # by arrival
         self._ramp_queue = [(float(t), k) for k, t in enumerate(arr.ramp_times)]
 
     def _enter_arrivals(self) -> list[str]:
@@ -368,20 +363,9 @@ class MergeParallelEnv(ParallelEnv):
 
     def _new_driver(self, agent: str) -> None:
         """Build and reset the built-in driver of a vehicle that is not an agent."""
-        kind = agent_kind(agent)
-        if kind in self.controlled:
+        if agent_kind(agent) in self.controlled:
             return
-        inst = self.instance
-        number = int(agent.split("_")[1])
-        if kind == "mv":
-            driver = self._new_mv(float(inst.headway[number]), inst)
-        elif kind == "av":
-            driver = self._new_av()
-        else:
-            arr = inst.arrivals
-            k = int(np.flatnonzero(~arr.ramp_is_av)[number])
-            driver = self._new_hv(float(arr.ramp_headway[k]), float(inst.critical_lead[k]),
-                                  float(inst.critical_lag[k]), inst)
+        driver = build_driver(agent, self.instance, self._new_av, self._new_mv, self._new_hv)
         driver.reset(agent, self._seed)
         self._drivers[agent] = driver
 

@@ -31,7 +31,13 @@ from typing import Any
 
 import numpy as np
 
-from merge_marl.envs.drivers import agent_kind, av_factory, hv_factory, mv_factory
+from merge_marl.envs.drivers import (
+    agent_kind,
+    av_factory,
+    build_driver,
+    hv_factory,
+    mv_factory,
+)
 from merge_marl.envs.parallel import parallel_env
 from merge_marl.eval import metrics, traffic
 from merge_marl.eval.trajectory import Episode, Trajectory, encode_decision, step_times
@@ -66,20 +72,11 @@ def run_traffic_episode(scenario: Any, av_policy: str | Policy | type, seed: int
     inst, w = env.instance, env.world
     vehicles = list(env.vehicles)
     arr = inst.arrivals
-    hv_arrival = np.flatnonzero(~arr.ramp_is_av)
     drivers: dict[str, Policy] = {}
 
     def driver(agent: str) -> Policy:
         if agent not in drivers:
-            kind, k = agent_kind(agent), int(agent.split("_")[1])
-            if kind == "mv":
-                p = new_mv(float(inst.headway[k]), inst)
-            elif kind == "av":
-                p = new_av()
-            else:
-                j = hv_arrival[k]
-                p = new_hv(float(arr.ramp_headway[j]), float(inst.critical_lead[j]),
-                           float(inst.critical_lag[j]), inst)
+            p = build_driver(agent, inst, new_av, new_mv, new_hv)
             p.reset(agent, seed)
             drivers[agent] = p
         return drivers[agent]

@@ -146,6 +146,24 @@ class InflowInstance:
     def n_mv(self) -> int:
         return self.n_initial + self.arrivals.n_main
 
+    @property
+    def ramp_agents(self) -> list[str]:
+        """The agent id of every ramp arrival, in arrival order: ``av_j`` for the j-th AV to
+        arrive, ``hv_j`` for the j-th human ramp driver."""
+        count = {"av": 0, "hv": 0}
+        out = []
+        for is_av in self.arrivals.ramp_is_av.tolist():
+            kind = "av" if is_av else "hv"
+            out.append(f"{kind}_{count[kind]}")
+            count[kind] += 1
+        return out
+
+    def ramp_arrival(self, agent: str) -> int:
+        """The arrival index of ramp vehicle ``agent`` (``av_j`` / ``hv_j``): its headway is
+        ``arrivals.ramp_headway[k]``, its critical gaps ``critical_lead[k]``,
+        ``critical_lag[k]``."""
+        return self.ramp_agents.index(agent)
+
     # the built-in drivers' fields (merge_marl.sim.human.driver_kwargs reads them)
     @property
     def reaction_delay(self) -> float:

@@ -162,8 +162,16 @@ def _neighbour_fields(out, k, s, v, a, b, j):
 
 
 @njit(cache=True)
-def _challenger_of(s, v, merged, b, i, cands, n_cands, v_min, ahead_only):
-    """:func:`challenger` over the row's ramp vehicles ``cands[:n_cands]`` (active ones)."""
+def challenger(s, v, merged, b, i, cands, n_cands, v_min, ahead_only):
+    """The ramp vehicle main-road vehicle ``i`` of row ``b`` reacts to (-1: none), by motion and
+    signal only, among the row's active ramp vehicles ``cands[:n_cands]``
+    (:func:`_ramp_candidates`). Among the signalling (unmerged) ones, with arrival times at
+    their conflict points at current speeds (floored at ``v_min``), as the MV model projects
+    them: the latest one to arrive before the MV (directly ahead of it in arrival order); if
+    none arrives before it, the first to arrive after it. With no signalling ramp vehicle, the
+    merged ramp vehicle nearest to it (its signal off). With one ramp vehicle, that vehicle.
+    ``ahead_only``: only the one arriving before it (-1 if none): a merged ramp vehicle's
+    challenger, the one that would cut in ahead of it."""
     best_before, t_before = -1, -math.inf
     best_after, t_after = -1, math.inf
     nearest, d_near = -1, math.inf
@@ -201,21 +209,6 @@ def _ramp_candidates(active, ramp, b, out):
 
 
 @njit(cache=True)
-def challenger(s, v, active, ramp, merged, b, i, v_min, ahead_only=False):
-    """The ramp vehicle main-road vehicle ``i`` of row ``b`` reacts to (-1: none), by motion and
-    signal only. Among the signalling (active, unmerged) ramp vehicles, with arrival times at
-    their conflict points at current speeds (floored at ``v_min``), as the MV model projects
-    them: the latest one to arrive before the MV (directly ahead of it in arrival order); if
-    none arrives before it, the first to arrive after it. With no signalling ramp vehicle, the
-    merged ramp vehicle nearest to it (its signal off). With one ramp vehicle, that vehicle.
-    ``ahead_only``: only the one arriving before it (-1 if none): a merged ramp vehicle's
-    challenger, the one that would cut in ahead of it."""
-    cands = np.empty(s.shape[1], dtype=np.int64)
-    n = _ramp_candidates(active, ramp, b, cands)
-    return _challenger_of(s, v, merged, b, i, cands, n, v_min, ahead_only)
-
-
-@njit(cache=True)
 def mv_observations(s, v, a, y, active, ramp, merged, leader, follower, v_min, out):
     """Fill ``out`` ``(B, N, 17)`` with the MV observation of every main-road slot (ramp slots:
     zeros). The "AV" fields are those of the vehicle's :func:`challenger` (zeros for a vehicle
@@ -234,7 +227,7 @@ def mv_observations(s, v, a, y, active, ramp, merged, leader, follower, v_min, o
             o[2] = a[b, i]
             _neighbour_fields(o, 3, s, v, a, b, leader[b, i])
             _neighbour_fields(o, 7, s, v, a, b, follower[b, i])
-            c = _challenger_of(s, v, merged, b, i, cands, n, v_min, False) if active[b, i] \
+            c = challenger(s, v, merged, b, i, cands, n, v_min, False) if active[b, i] \
                 else -1
             if c >= 0:
                 signal = 0.0 if merged[b, c] else 1.0
@@ -278,7 +271,7 @@ def av_observations(s, v, a, y, active, ramp, merged, kind, number, ramp_leader,
             if merged[b, g]:  # its challenger: the signalling ramp vehicle cutting in ahead
                 n_c = _ramp_candidates(active, ramp, b, cands)
                 _neighbour_fields(o, 6, s, v, a, b,
-                                  _challenger_of(s, v, merged, b, g, cands, n_c, v_min, True))
+                                  challenger(s, v, merged, b, g, cands, n_c, v_min, True))
             else:
                 _neighbour_fields(o, 6, s, v, a, b, ramp_leader[b, g])
             for i in range(N):
