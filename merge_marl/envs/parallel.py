@@ -318,38 +318,33 @@ class MergeParallelEnv(ParallelEnv):
         for agent in self._live:
             self._new_driver(agent)
         arr = inst.arrivals
-        self._main_queue = [(float(t), n0 + k) for k, t in enumerate(arr.main_times)]
-        self._ramp_slot = [self._slot[a] for a in inst.ramp_agents]  # by arrival
-        self._ramp_queue = [(float(t), k) for k, t in enumerate(arr.ramp_times)]
+        sc = self.scenario
+        # per entry: (arrival time s, slot, headway s) in arrival order, the entry, on the ramp
+        main = [(float(t), n0 + k, float(inst.headway[n0 + k]))
+                for k, t in enumerate(arr.main_times)]
+        ramp = [(float(t), self._slot[a], float(arr.ramp_headway[k]))
+                for k, (t, a) in enumerate(zip(arr.ramp_times, inst.ramp_agents, strict=True))]
+        self._queues = ((main, -sc.entry_length, False), (ramp, -sc.ramp_length, True))
 
     def _enter_arrivals(self) -> list[str]:
-        """Insert every arrival due by now (:func:`merge_marl.sim.inflow.insertion`); return
-        the agent ids that entered, in slot order."""
+        """Insert every arrival due by now (:func:`merge_marl.sim.inflow.insertion`), main road
+        and ramp alike; return the agent ids that entered, in slot order."""
         from merge_marl.sim.inflow import insertion
 
-        w, inst, sc = self.world, self.instance, self.scenario
-        t = int(w.step_count[0]) * road.TS
+        w, inst = self.world, self.instance
+        t = int(w.step_count[0]) * road.TS + 1e-9
         entered = []
-        main = self._main_queue
-        while main and main[0][0] <= t + 1e-9:
-            _, i = main.pop(0)
-            T = float(inst.headway[i])
-            lane = w.active[0] & w.merged[0]
-            s, v = insertion(-sc.entry_length, inst.entry_speed, *self._rearmost(lane), T)
-            w.place(0, i, s, v, KIND_MV, i)
+        for queue, entry_s, on_ramp in self._queues:
+            while queue and queue[0][0] <= t:
+                _, i, T = queue.pop(0)
+                lane = (w.active[0] & w.ramp[0] & ~w.merged[0]) if on_ramp else \
+                    (w.active[0] & w.merged[0])
+                s, v = insertion(entry_s, inst.entry_speed, *self._rearmost(lane), T)
+                agent = self._vehicles[i]
+                w.place(0, i, s, v, int(self._kind[i]), int(agent.split("_")[1]))
+                entered.append(agent)
+        if entered:
             w.refresh_neighbours()
-            entered.append(self._vehicles[i])
-        ramp = self._ramp_queue
-        while ramp and ramp[0][0] <= t + 1e-9:
-            _, k = ramp.pop(0)
-            i = self._ramp_slot[k]
-            T = float(inst.arrivals.ramp_headway[k])
-            lane = w.active[0] & w.ramp[0] & ~w.merged[0]
-            s, v = insertion(-sc.ramp_length, inst.entry_speed, *self._rearmost(lane), T)
-            agent = self._vehicles[i]
-            w.place(0, i, s, v, _KIND_CODE[agent_kind(agent)], int(agent.split("_")[1]))
-            w.refresh_neighbours()
-            entered.append(agent)
         for agent in entered:
             self._new_driver(agent)
         return sorted(entered, key=self._slot.__getitem__)
