@@ -327,3 +327,15 @@ def test_ramp_agents_name_the_arrivals_in_order():
     assert [n for n in names if n.startswith("av_")] == ["av_0", "av_1", "av_2"]
     assert [n for n in names if n.startswith("hv_")] == [f"hv_{j}" for j in range(5)]
     assert all(inst.ramp_arrival(n) == k for k, n in enumerate(names))
+
+
+def test_an_inflow_instance_carries_the_driver_fields_as_given():
+    from merge_marl.sim.human import DRIVER_FIELDS
+    from merge_marl.sim.scenario import get_scenario
+
+    sc = get_scenario("inflow-25", mv_ease_off_decel=None)  # None: no limit, as in Table II
+    inst = sc.sample(np.random.default_rng(0))
+    assert {f: getattr(inst, f) for f in DRIVER_FIELDS} == {f: getattr(sc, f)
+                                                           for f in DRIVER_FIELDS}
+    with pytest.raises(AttributeError):
+        inst.no_such_field  # noqa: B018

@@ -106,6 +106,11 @@ def omega_from_headway(T: np.ndarray | float) -> np.ndarray | float:
     return np.clip((2.5 - np.asarray(T, dtype=float)) / 2.0, 0.05, 0.95)
 
 
+#: The scenario fields every family has for its built-in human drivers.
+DRIVER_FIELDS = ("reaction_delay", "mv_rule", "response_lag", "mv_ease_off_gap",
+                 "mv_ease_off_decel", "mv_anticipation")
+
+
 def check_driver_fields(sc: Any) -> None:
     """Validate a scenario's human-driver fields (every family has them): ``reaction_delay``,
     ``mv_rule``, ``response_lag``, ``mv_ease_off_gap`` (m, in [0, 10]), ``mv_ease_off_decel``

@@ -164,30 +164,13 @@ class InflowInstance:
         ``critical_lag[k]``."""
         return self.ramp_agents.index(agent)
 
-    # the built-in drivers' fields (merge_marl.sim.human.driver_kwargs reads them)
-    @property
-    def reaction_delay(self) -> float:
-        return float(self.scenario.reaction_delay)
-
-    @property
-    def mv_rule(self) -> str:
-        return self.scenario.mv_rule
-
-    @property
-    def response_lag(self) -> float:
-        return float(self.scenario.response_lag)
-
-    @property
-    def mv_ease_off_gap(self) -> float:
-        return float(self.scenario.mv_ease_off_gap)
-
-    @property
-    def mv_ease_off_decel(self) -> float:
-        return float(self.scenario.mv_ease_off_decel)
-
-    @property
-    def mv_anticipation(self) -> bool:
-        return bool(self.scenario.mv_anticipation)
+    def __getattr__(self, name: str):
+        """The built-in drivers' fields (``reaction_delay``, ``mv_rule``, ``response_lag``,
+        ``mv_ease_off_gap``, ``mv_ease_off_decel``, ``mv_anticipation``): the scenario's, as a
+        Table II instance carries them (``merge_marl.sim.human.driver_kwargs`` reads them)."""
+        if name in human.DRIVER_FIELDS:
+            return getattr(self.scenario, name)
+        raise AttributeError(f"{type(self).__name__!s} has no attribute {name!r}")
 
 
 def _preset(name: str, demand: inflow.InflowDemand) -> InflowScenario:
