@@ -35,7 +35,7 @@ import math
 
 import numpy as np
 
-from merge_marl.planning.priority import unpack_av_obs
+from merge_marl.planning.priority import Observed, unpack_av_obs
 from merge_marl.sim import road
 from merge_marl.sim.delay import DelayLine
 from merge_marl.sim.gap_acceptance import (
@@ -60,17 +60,25 @@ from merge_marl.sim.observation import MV_OBS_DIM
 LATERAL_SPEED = road.LANE_CHANGE_SPEED
 
 
+def _nearest(u: Observed) -> tuple[int, int]:
+    """Indices (into the observed arrays) of the nearest main-lane vehicle at or ahead of the
+    ramp vehicle's position and of the nearest behind it (-1 for none)."""
+    ahead, behind = u.mv_s >= u.s, u.mv_s < u.s
+    lead = int(np.argmin(np.where(ahead, u.mv_s, np.inf))) if ahead.any() else -1
+    lag = int(np.argmax(np.where(behind, u.mv_s, -np.inf))) if behind.any() else -1
+    return lead, lag
+
+
+def _sv(u: Observed, j: int) -> tuple[float, float]:
+    return (float(u.mv_s[j]), float(u.mv_v[j])) if j >= 0 else (math.nan, math.nan)
+
+
 def neighbours(obs: np.ndarray) -> tuple[float, float, float, float]:
     """``(lead_s, lead_v, lag_s, lag_v)``: the nearest observed MV at or ahead of the ramp
     vehicle's position and the nearest behind it (NaN for none), from an AV observation."""
-    o = unpack_av_obs(obs)
-    ahead, behind = o.mv_s >= o.s, o.mv_s < o.s
-    nan = math.nan
-    lead = (float(o.mv_s[ahead].min()), float(o.mv_v[ahead][np.argmin(o.mv_s[ahead])])) \
-        if ahead.any() else (nan, nan)
-    lag = (float(o.mv_s[behind].max()), float(o.mv_v[behind][np.argmax(o.mv_s[behind])])) \
-        if behind.any() else (nan, nan)
-    return lead + lag
+    u = unpack_av_obs(obs)
+    lead, lag = _nearest(u)
+    return _sv(u, lead) + _sv(u, lag)
 
 
 class RampIDMPolicy:
@@ -123,27 +131,17 @@ class RampIDMPolicy:
         self._since[:] = 0
         self.last_decision = {}
 
-    @staticmethod
-    def _lead_a(o: np.ndarray, lead_s: float) -> float:
-        """The observed acceleration (m/s^2) of the main-lane vehicle at ``lead_s``."""
-        u = unpack_av_obs(o)
-        return float(u.mv_a[int(np.argmin(np.abs(u.mv_s - lead_s)))])
-
-    def _as_main_road_driver(self, o: np.ndarray) -> float:
+    def _as_main_road_driver(self, o: np.ndarray, u: Observed, lead: int, lag: int) -> float:
         """The MV model's commanded acceleration (m/s^2) for this driver once merged, from its
-        (delayed) AV-layout observation: its main-lane leader and follower from the slots, its
-        challenger (fields 6-9: the signalling ramp vehicle cutting in ahead) as the "AV"."""
-        s = float(o[0])
-        u = unpack_av_obs(o)
+        (delayed) AV-layout observation ``o`` (unpacked: ``u``): its main-lane leader and
+        follower (indices ``lead``, ``lag`` of :func:`_nearest`), its challenger (fields 6-9:
+        the signalling ramp vehicle cutting in ahead) as the "AV"."""
         mv = np.zeros(MV_OBS_DIM)
         mv[0:3] = o[0:3]
-        ahead, behind = u.mv_s >= s, u.mv_s < s
-        if ahead.any():
-            j = int(np.argmin(np.where(ahead, u.mv_s, np.inf)))
-            mv[3:7] = [1.0, u.mv_s[j], u.mv_v[j], u.mv_a[j]]
-        if behind.any():
-            j = int(np.argmax(np.where(behind, u.mv_s, -np.inf)))
-            mv[7:11] = [1.0, u.mv_s[j], u.mv_v[j], u.mv_a[j]]
+        if lead >= 0:
+            mv[3:7] = [1.0, u.mv_s[lead], u.mv_v[lead], u.mv_a[lead]]
+        if lag >= 0:
+            mv[7:11] = [1.0, u.mv_s[lag], u.mv_v[lag], u.mv_a[lag]]
         if u.ramp_vehicle is not None:
             mv[11:14] = u.ramp_vehicle
             mv[15] = 1.0  # it signals: it has not merged
@@ -161,7 +159,9 @@ class RampIDMPolicy:
         o = self._delay.push(np.asarray(obs, dtype=np.float64))
         s, v, merged = float(o[0]), float(o[1]), bool(o[5] > 0.5)
         conv_end = s + float(o[4])
-        lead_s, lead_v, lag_s, lag_v = neighbours(o)
+        u = unpack_av_obs(o)
+        lead, lag = _nearest(u)
+        (lead_s, lead_v), (lag_s, lag_v) = _sv(u, lead), _sv(u, lag)
         in_conv = s >= 0.0 and not merged
         if in_conv and not self._changing:
             self._changing = bool(accepts_gap(s, v, lead_s, lead_v, lag_s, lag_v,
@@ -179,10 +179,10 @@ class RampIDMPolicy:
             if not math.isnan(lead_s) and self._changing and self.lane_change_acc:
                 # the gap it moves into, with ACC (a short accepted gap is opened gently)
                 cmd = min(cmd, acc_acceleration(v, lead_s - s - road.VEHICLE_LENGTH, lead_v,
-                                                self._lead_a(o, lead_s), self.headway,
+                                                float(u.mv_a[lead]), self.headway,
                                                 self.params))
         else:
-            cmd = self._as_main_road_driver(o)
+            cmd = self._as_main_road_driver(o, u, lead, lag)
         cmd = min(max(cmd, road.A_MIN), road.A_MAX)
         lag_step(self._applied, np.array([[cmd]]), self.params.lag_gain,
                  self.params.emergency_decel, self._lagged)
