@@ -90,6 +90,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from merge_marl.sim import road
+from merge_marl.sim.human import REACTION_DELAY, RESPONSE_LAG
 
 #: Median critical time gaps (s) of the lead and lag sides (see the module docstring).
 LEAD_MEDIAN_S: float = 1.0
@@ -115,7 +116,7 @@ MIN_LAG_SPACE_GAP: float = 0.5
 B_SAFE: float = 4.0
 #: The time (s) before that braking starts, in the safety criterion: the human driver's reaction
 #: delay plus its response lag (merge_marl.sim.human: 0.5 + 0.3 s).
-SAFETY_REACTION_S: float = 0.8
+SAFETY_REACTION_S: float = REACTION_DELAY + RESPONSE_LAG
 #: Speed floor (m/s) under the time gaps: a stopped vehicle's time gap is large, not infinite.
 V_MIN: float = 0.1
 
