@@ -130,19 +130,23 @@ def test_mobil_advantage_by_hand_for_an_overtake_to_the_left():
 
 
 def test_mobil_safety_and_politeness_by_hand():
-    # lane 1 has a follower 30 m behind (bumper 25 m) closing at 12 m/s: the change is safe by
-    # the gap rule only if IDM's braking for it stays above -b_safe; p weighs its loss
+    # lane 1 has a follower 40 m behind (bumper 35 m) closing at 2 m/s: the change is safe only
+    # if IDM's braking for it stays above -b_safe now and once it responds; p weighs its loss
     o = _obs(s=0.0, v=10.0, leader_present=1, leader_s=20.0, leader_v=6.0, lane=0, y=W,
-             left_lane=1, left_follower_present=1, left_follower_s=-30.0, left_follower_v=12.0)
-    a_c = max(_idm(10.0, 15.0, 4.0), -6.0)
+             left_lane=1, left_follower_present=1, left_follower_s=-40.0, left_follower_v=12.0)
+    a_c = max(_idm(10.0, 15.0, 4.0), -6.0)  # -4.66: it brakes behind its slow leader
     a_n = 1.5 * (1.0 - 1.0)  # it drives at v0 = 12 on a free lane: 0
-    a_n_new = max(_idm(12.0, 25.0, 2.0), -6.0)
+    a_n_new = max(_idm(12.0, 35.0, 2.0), -6.0)  # -0.89
     a_c_new = 1.5 * (1.0 - (10.0 / 12.0) ** 4)
+    # 0.8 s on (reaction delay + lag): the driver braking at a_c, the follower at 12 m/s
+    v_p, ds = 10.0 + 0.8 * a_c, 10.0 * 0.8 + 0.5 * a_c * 0.8 ** 2
+    assert _idm(12.0, 35.0 + ds - 12.0 * 0.8, 12.0 - v_p) > -4.0  # -2.34: safe
     adv, _ = _evaluate(o, 19, True, True, False, a_c, 1.5, 0.25, PRM, SYMMETRIC)
-    if a_n_new < -4.0:
-        assert adv == -math.inf
-    else:
-        assert adv == pytest.approx(a_c_new - a_c + 0.25 * (a_n_new - a_n))
+    assert adv == pytest.approx(a_c_new - a_c + 0.25 * (a_n_new - a_n))
+    # 30 m behind (bumper 25 m): safe now (-1.74) but not once the follower responds (-4.96)
+    o[MV_INDEX["left_follower_s"]] = -30.0
+    assert _idm(12.0, 25.0, 2.0) > -4.0 > _idm(12.0, 25.0 + ds - 9.6, 12.0 - v_p)
+    assert _evaluate(o, 19, True, True, False, a_c, 1.5, 0.25, PRM, SYMMETRIC)[0] == -math.inf
     # the same follower 10 m behind (bumper 5 m): unsafe, and below the 1.5 s lag gap
     o[MV_INDEX["left_follower_s"]] = -10.0
     assert _evaluate(o, 19, True, True, False, a_c, 1.5, 0.25, PRM, SYMMETRIC)[0] == -math.inf

@@ -333,7 +333,7 @@ class MergeParallelEnv(ParallelEnv):
     def _enter_arrivals(self) -> list[str]:
         """Insert every arrival due by now (:func:`merge_marl.sim.inflow.insertion`), main road
         and ramp alike; return the agent ids that entered, in slot order."""
-        from merge_marl.sim.inflow import insertion
+        from merge_marl.sim.inflow import entry_side_window, insertion
 
         w, inst = self.world, self.instance
         t = int(w.step_count[0]) * road.TS + 1e-9
@@ -343,6 +343,9 @@ class MergeParallelEnv(ParallelEnv):
                 _, i, T, k = queue.pop(0)
                 lane = (w.active[0] & w.ramp[0] & ~w.merged[0]) if on_ramp else \
                     (w.active[0] & w.merged[0] & self._occupies(k))
+                if not on_ramp and w.n_lanes[0] > 1:  # beside the entry in another lane
+                    lane |= w.active[0] & w.merged[0] & (
+                        w.s[0] < entry_s + entry_side_window(inst.entry_speed))
                 s, v = insertion(entry_s, inst.entry_speed, *self._rearmost(lane), T)
                 agent = self._vehicles[i]
                 w.place(0, i, s, v, int(self._kind[i]), int(agent.split("_")[1]), max(k, 0))

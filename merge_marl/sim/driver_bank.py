@@ -23,7 +23,7 @@ from merge_marl.sim.idm import (
     reactive_idm,
     relax_headway,
 )
-from merge_marl.sim.lane_change import lane_change_step, mobil_vector
+from merge_marl.sim.lane_change import DRIVER_B_SAFE, lane_change_step, mobil_vector
 from merge_marl.sim.mobil import MobilParams
 from merge_marl.sim.observation import MV_INDEX
 
@@ -67,7 +67,7 @@ class Drivers:
         self.reactive = np.zeros(shape, dtype=np.bool_)
         self.yielding = np.zeros(shape, dtype=np.bool_)
         # lane changes (merge_marl.sim.lane_change): the state of each driver's manoeuvre
-        self._mobil = mobil_vector(MobilParams(rule=params.lane_rule))
+        self._mobil = mobil_vector(MobilParams(rule=params.lane_rule, b_safe=DRIVER_B_SAFE))
         self.lateral = np.zeros(shape)  # lateral speed command, m/s
         self.lane_direction = np.zeros(shape, dtype=np.int8)
         self.lane_target = np.zeros(shape)

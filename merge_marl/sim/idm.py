@@ -223,7 +223,7 @@ assert [MV_INDEX[f] for f in ("s", "v", "leader_present", "leader_s", "leader_v"
 # disk cache would not notice a changed constant imported from another module):
 # s0, a_max, b, delta, v0, boost, min_gap, coolness, length, v_min, T_game, t_min, a_min, a_lim,
 # ease_off, ease_off_gap, ease_off_decel, v3, yield_decel, conflict_ttc, main_lane_y,
-# lane_change_speed, lane0_y (an MV whose y is below it occupies main lane 0)
+# lane_change_speed, lane0_y (an MV whose y is below it occupies main lane 0), lane_width
 
 
 @functools.lru_cache(maxsize=64)
@@ -233,7 +233,8 @@ def param_vector(p: IDMParams) -> np.ndarray:
                      games.T_MIN, road.A_MIN, road.A_MAX, float(p.ease_off), p.ease_off_gap,
                      math.inf if p.ease_off_decel is None else p.ease_off_decel,
                      float(p.model == "v3"), p.yield_decel, p.conflict_ttc, road.MAIN_LANE_Y,
-                     road.LANE_CHANGE_SPEED, 2.0 * road.LANE_WIDTH - 1.0e-6])
+                     road.LANE_CHANGE_SPEED, 2.0 * road.LANE_WIDTH - 1.0e-6,
+                     road.LANE_WIDTH])
 
 
 @njit(cache=True)
@@ -328,7 +329,7 @@ def reactive_idm(obs, headway, omega, prm, game, accel, reactive, yielding, last
     a_min, a_lim, ease_off, ease_gap = prm[12], prm[13], prm[14] > 0.5, prm[15]
     ease_decel = prm[16]
     v3, yield_decel, conflict_ttc = prm[17] > 0.5, prm[18], prm[19]
-    main_y, lc_speed, lane0_y = prm[20], prm[21], prm[22]
+    main_y, lc_speed, lane0_y, lane_w = prm[20], prm[21], prm[22], prm[23]
     for i in range(obs.shape[0]):
         for k in range(obs.shape[1]):
             o = obs[i, k]
@@ -344,6 +345,16 @@ def reactive_idm(obs, headway, omega, prm, game, accel, reactive, yielding, last
                 # them (plain IDM brakes at -3 m/s^2 for a vehicle changing in 17 m ahead
                 # at 2 m/s slower)
                 a_real = _acc_blend(a_real, v, o[5], o[6], gap, a_max, b, min_gap, cool)
+            off = o[18] - (o[17] + 1.0) * lane_w  # changing lanes: in both, it follows both
+            if abs(off) > 1e-6 and (o[19] > 0.5 or o[28] > 0.5):
+                side = 19 if off > 0.0 else 28
+                if o[side] > 0.5 and o[side + 1] > 0.5:
+                    g2 = o[side + 2] - s - length
+                    a2 = _idm(v, g2, v - o[side + 3], True, hw, s0, a_max, b, delta, v0,
+                              min_gap)
+                    a2 = _acc_blend(a2, v, o[side + 3], o[side + 4], g2, a_max, b, min_gap,
+                                    cool)
+                    a_real = min(a_real, a2)
             # challenged: the AV arrives first, the MV's real leader arrives before the AV
             av_s, av_v = o[11], o[12]
             conflict = games.conflict_point(av_s)

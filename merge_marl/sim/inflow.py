@@ -455,6 +455,21 @@ def insertion(entry_s: float, v_entry: float, last_s: float | None, last_v: floa
     return float(min(entry_s, behind)), v
 
 
+def entry_side_window(v_entry: float) -> float:
+    """Length (m) past the main-road entry within which a vehicle of *another* lane counts, for
+    an arrival's placement (:func:`insertion`), as a vehicle of the arrival's own lane.
+
+    On several lanes a driver there may start a lane change into the arrival's lane before it
+    can see the arrival (what it perceives is ``REACTION_DELAY`` s old, and the arrival came
+    from nowhere): placed beside it, the arrival was hit (development seed 21294 of
+    ``inflow2-0``). The road continues upstream, so the arrival then enters behind that vehicle
+    at its desired gap instead. The window is a vehicle length plus the distance an arrival at
+    ``v_entry`` (m/s) covers in the reaction delay and one step."""
+    from merge_marl.sim.human import REACTION_DELAY
+
+    return road.VEHICLE_LENGTH + float(v_entry) * (REACTION_DELAY + road.TS)
+
+
 __all__ = [
     "INFLOW_PRESETS",
     "MAIN_FLOW",
@@ -466,6 +481,7 @@ __all__ = [
     "demand_fraction",
     "desired_gap",
     "entry_is_clear",
+    "entry_side_window",
     "equilibrium_speed",
     "initial_count",
     "insertion",

@@ -137,9 +137,36 @@ def neighbours(s, y, active, ramp, merged, n_lanes, leader, follower, ramp_leade
                     j = lane_follower[b, i, k]
                     if j >= 0 and (follower[b, i] < 0 or _before(s, b, follower[b, i], j)):
                         follower[b, i] = j
+            if n_side > 0:
+                _moving_ramp_neighbours(s, y, side, b, order, m, lane_leader, lane_follower)
         if n_side > 1:
             m = _sorted_indices(s[b], side, order)
             _link(order, m, b, ramp_leader, ramp_follower)
+
+
+@njit(cache=True)
+def _moving_ramp_neighbours(s, y, side, b, order, m, lane_leader, lane_follower):
+    """On several lanes, a vehicle outside lane 0 also sees, as lane 0's leader or follower,
+    a ramp vehicle that has begun its lateral move (``y > 0``): it is entering lane 0 and a
+    driver looking to move right must not change onto it (development seed 21294 of
+    ``inflow2-0``: a driver in lane 1 watching another, nearer signalling ramp vehicle changed
+    right onto one mid-merge). Only these adjacent-lane fields change: a vehicle occupying lane
+    0 follows and collides by the main-lane order, and the merge conflict stays the world's."""
+    for q in range(m):
+        i = order[q]
+        if occupies(y[b, i], 0):
+            continue
+        for j in range(s.shape[1]):
+            if not side[j] or y[b, j] <= 0.0:
+                continue
+            if _before(s, b, i, j):
+                cur = lane_leader[b, i, 0]
+                if cur < 0 or _before(s, b, j, cur):
+                    lane_leader[b, i, 0] = j
+            else:
+                cur = lane_follower[b, i, 0]
+                if cur < 0 or _before(s, b, cur, j):
+                    lane_follower[b, i, 0] = j
 
 
 @njit(cache=True)

@@ -48,6 +48,13 @@ from merge_marl.sim.mobil import MobilParams, mobil_advantage
 #: Least time (s) between the end of one lane change and the decision of the next (chosen;
 #: highway-env decides at most once a second, LANE_CHANGE_DELAY = 1 s; docs/drivers.md).
 LANE_CHANGE_COOLDOWN: float = 1.0
+#: The most (m/s^2) a built-in driver's discretionary change may make the new follower brake,
+#: MOBIL's ``b_safe`` for the ``idm`` drivers: highway-env's ``LANE_CHANGE_MAX_BRAKING_IMPOSED``
+#: = 2 m/s^2, the drivers' own comfortable IDM deceleration ``b`` (docs/drivers.md). MOBIL's
+#: typical 4 m/s^2 (:class:`MobilParams`' default) is a safety bound, not what a human imposes
+#: by choice: with it the human-only two-lane traffic braked hard at lane changes several times
+#: as often as on one lane (development seeds 21285-21296).
+DRIVER_B_SAFE: float = 2.0
 #: A change has arrived when this close to the target centre (m).
 _ARRIVED = 1.0e-6
 
@@ -106,6 +113,17 @@ def _evaluate(o, base, to_left, in_lane0, into_lane0, a_c, hw, politeness, prm, 
         a_n_new = _accel(tf_v, tf_s, True, s, v, hw, prm)
         if a_n_new < -mob[1]:
             return -math.inf, counted  # unsafe for the new follower
+        # ... and once it responds: it sees the change a reaction time late, holding its
+        # speed meanwhile, while the driver keeps braking (or accelerating) as it does now
+        a_p = min(a_c, a_c_new)
+        tau = mob[17]
+        v_p = v + a_p * tau
+        if v_p < 0.0:
+            ds, v_p = 0.5 * v * v / -a_p, 0.0
+        else:
+            ds = v * tau + 0.5 * a_p * tau * tau
+        if _accel(tf_v, tf_s + tf_v * tau, True, s + ds, v_p, hw, prm) < -mob[1]:
+            return -math.inf, counted
     a_o = a_o_new = 0.0
     if f_p:
         a_o = _accel(f_v, f_s, True, s, v, hw, prm)
