@@ -136,7 +136,11 @@ merge_v3.parallel_env(scenario="S1", max_cycles=None, render_mode=None,
   from 17 to 37 floats (its lane and lateral position, the leader and follower of the lanes
   beside it; fields 0-16 unchanged), the AV observation's slots hold the vehicles occupying
   lane 0, and the state's slots gain `lane` (`3 + 9 N`). With `n_lanes = 1` (every Table II
-  scenario) every trajectory is unchanged (the hash file).
+  scenario) every trajectory is unchanged (the hash file). Before the release closed, the
+  two-lane drivers' lane changes became safe once the new follower responds and impose at most
+  2 m/s^2, a driver mid-change follows both lanes' leaders, a lane-1 driver sees a ramp vehicle
+  mid-merge, and an arrival enters behind a vehicle beside the entry (two-lane trajectories
+  change; one lane's do not).
 
 * v2 (merge-marl 0.2, second release, mixed autonomy): several AVs and human ramp drivers. The AV observation grows from 56 to
   60 floats (fields 6-9: the ramp vehicle that concerns it, its ramp leader before its merge

@@ -365,3 +365,79 @@ def test_regression_the_acc_model_brakes_for_a_stopped_leader():
     for seed in (60649, 62839):
         ep = run_episode("benchmarks/scenarios/random-2lane.toml", "ne-mpc", seed)
         assert not ep.metrics["collision"]
+
+
+# --------------------------------------------------------------------------- issue 22's mends
+def _follow(o):
+    """The reactive IDM's acceleration (m/s^2) of one driver with observation ``o``."""
+    from merge_marl.sim.idm import reactive_idm
+
+    one = lambda x, dt=np.float64: np.full((1, 1), x, dtype=dt)  # noqa: E731
+    accel, reactive, yielding = one(0.0), one(False, bool), one(False, bool)
+    reactive_idm(o.reshape(1, 1, -1), one(1.5), one(0.5), PRM, True, accel, reactive,
+                 yielding, one(-1, np.int8), one(0, np.int64), 0)
+    return float(accel[0, 0])
+
+
+def test_a_driver_changing_lanes_follows_the_leaders_of_both_lanes():
+    """Development seed 21293 of inflow2-0: a driver changing left followed only the nearer of
+    the two leaders (a fast one in lane 1), closed in on the braking one in lane 0 it still
+    occupied, and braked at -5.4 m/s^2. Mid-change it takes the lower of its accelerations
+    behind each lane's leader; at a lane centre the adjacent lane's leader does not count."""
+    base = dict(s=0.0, v=10.0, lane=0, left_lane=1)
+    fast = dict(leader_present=1, leader_s=15.0, leader_v=12.0)  # the nearest, pulling away
+    behind_fast = _follow(_obs(**base, **fast, y=W))
+    behind_slow = _follow(_obs(**base, leader_present=1, leader_s=25.0, leader_v=6.0, y=W))
+    assert behind_slow < behind_fast
+    both = _obs(**base, **fast, y=W, left_leader_present=1, left_leader_s=25.0,
+                left_leader_v=6.0)
+    assert _follow(both) == pytest.approx(behind_fast)  # at its lane's centre: its own leader
+    both[MV_INDEX["y"]] = 1.4 * W  # moving left: in both lanes
+    assert _follow(both) == pytest.approx(behind_slow)
+    both[MV_INDEX["y"]] = 0.8 * W  # off-centre to the right: the left lane is not its
+    assert _follow(both) == pytest.approx(behind_fast)
+
+
+def test_a_lane_1_driver_sees_a_ramp_vehicle_mid_merge_as_lane_0s_neighbour():
+    """Development seed 21294 of inflow2-0: a driver in lane 1 watching another (nearer)
+    signalling ramp vehicle changed right onto one mid-merge. A ramp vehicle that has begun its
+    lateral move is lane 0's leader or follower in the fields of a vehicle outside lane 0,
+    and nobody else's neighbours change."""
+    # 0: lane 1 at s=0; 1: lane 0 at s=40; 2: ramp, mid-move at s=15; 3: ramp, waiting at -10
+    w = _world([0.0, 40.0, 15.0, -10.0], [2 * W, W, 1.0, 0.0], ramp=(2, 3))
+    w.y[0, 2] = 1.0
+    w.refresh_neighbours()
+    assert w.lane_leader[0, 0, 0] == 2 and w.lane_follower[0, 0, 0] == -1
+    assert w.leader[0, 1] == -1 and w.follower[0, 1] == -1  # lane 0's own order: unchanged
+    o = decode("mv_0", mv_observations(w)[0, 0].astype(np.float32))
+    assert o["right_leader_s"] == 15.0
+    w.y[0, 2] = 0.0  # not moving yet: only the signal shows it
+    w.refresh_neighbours()
+    assert w.lane_leader[0, 0, 0] == 1
+
+
+def test_an_arrival_enters_behind_a_vehicle_beside_the_entry():
+    """Development seed 21294 of inflow2-0: an arrival placed beside a vehicle of the other
+    lane that was starting to change into its lane (it could not have seen it) was hit. The
+    window, by hand, and the episode without the collision."""
+    from merge_marl.eval.traffic_episode import run_traffic_episode
+    from merge_marl.sim.human import REACTION_DELAY
+    from merge_marl.sim.inflow import entry_side_window
+
+    assert REACTION_DELAY == 0.5
+    assert entry_side_window(12.0) == pytest.approx(5.0 + 12.0 * 0.6)
+    ep = run_traffic_episode("benchmarks/scenarios/inflow2-0.toml", "egt", 21294)
+    assert not ep.metrics["collision"]
+
+
+@pytest.mark.parametrize("seed", [72359, 73973])
+def test_regression_a_change_out_of_the_lane_end_standoff_is_safe_once_the_follower_responds(
+        seed):
+    """Two-lane soak, NE-MPC, seeds 72359 and 73973 (docs/seeds.md, regression): an MV braking
+    to a stop beside NE-MPC's waiting AV changed into lane 1 ahead of a fast follower, which saw
+    it 0.5 s late and rear-ended it. The safety check now holds 0.8 s on as well, with the
+    changer braking as it does (tests above, by hand)."""
+    from merge_marl.eval.episode import run_episode
+
+    ep = run_episode("benchmarks/scenarios/random-2lane.toml", "ne-mpc", seed)
+    assert not ep.metrics["collision"]

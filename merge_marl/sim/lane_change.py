@@ -14,11 +14,15 @@ leader and follower of the lanes beside it), :func:`lane_change_step`:
   deciding driver's own parameters and headway for every vehicle (it cannot know the others');
   its own present acceleration ``a_c`` is its actual command, the reactive one included (a
   driver yielding to a merging vehicle counts its own braking). A change needs MOBIL's safety,
-  ``a_n_new >= -b_safe``, and gaps a human accepts: the ramp drivers' gap-acceptance rule
-  (:func:`merge_marl.sim.gap_acceptance.gap_ok`) at their median critical gaps, 1.0 s lead and
-  1.5 s lag (MOBIL alone took a 0.4 s lag gap at 8 m/s, and the follower then braked at
-  -3.3 m/s^2; development seed 1 of ``inflow2-25``). Among the adjacent lanes worth it, the
-  larger advantage wins.
+  ``a_n_new >= -b_safe`` (``DRIVER_B_SAFE`` = 2 m/s^2 for the built-in drivers), now and once
+  the new follower responds: ``SAFETY_REACTION_S`` (0.8 s) on, the follower at its speed and
+  the driver at ``min(a_c, a_c_new)`` (stopping if it would; a driver braking to a stop beside
+  a waiting ramp vehicle changed into lane 1 ahead of a fast follower, which rear-ended it:
+  two-lane soak, NE-MPC, seeds 72359 and 73973), and gaps a human accepts: the ramp
+  drivers' gap-acceptance rule (:func:`merge_marl.sim.gap_acceptance.gap_ok`) at their
+  median critical gaps, 1.0 s lead and 1.5 s lag (MOBIL alone took a 0.4 s lag gap at 8 m/s,
+  and the follower then braked at -3.3 m/s^2; development seed 1 of ``inflow2-25``). Among
+  the adjacent lanes worth it, the larger advantage wins.
 * **Courtesy** (Hidas 2005; SUMO's cooperative lane changing): a signalling ramp vehicle counts
   as a vehicle of lane 0 at its projected position. For a driver in lane 0 it is an affected
   follower when it is behind the driver: moving left frees its merge gap, and the driver's
