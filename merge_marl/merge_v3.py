@@ -69,11 +69,11 @@ key raises `ValueError` naming the agent, before any state changes.
 a ramp vehicle (each AV: the first release's AV reward, per AV) `+5` on merging and `-10` on a
 merge failure or a forced stop.
 
-**Infos**: `view` (the named observation, a read-only mapping equal to
-`merge_marl.sim.observation.decode(agent, obs)`, decoded on first access), `collision`,
-`merge_failed` (episode events so far), `merged` (a ramp vehicle: its own merge; an MV: every
-ramp vehicle so far has merged), `all_merged`, `exited`, `forced_stop` (ramp vehicles),
-`clipped`, and `step`. No wall-clock values.
+**Infos**, every value a number (bool or int): `collision`, `merge_failed` (episode events
+so far), `merged` (a ramp vehicle: its own merge; an MV: every ramp vehicle so far has
+merged), `all_merged`, `exited`, `forced_stop` (ramp vehicles), `active` (its vehicle is on
+the road after the step), `clipped`, and `step`. No
+wall-clock values. The named view of an observation is `merge_marl.decode(agent, obs)`.
 
 **Seeding**: `reset(seed=k)` draws the scenario's sampled quantities (headways in S1-S3; the
 whole layout in the random family; the steady-state road, the arrivals and the human drivers'
@@ -86,7 +86,7 @@ agent's index in `possible_agents` when created.
 ```python
 merge_v3.parallel_env(scenario="S1", max_cycles=None, render_mode=None,
                       controlled=("av", "mv", "hv"), av_policy=None, mv_policy="idm",
-                      mv_kwargs=None, hv_policy="ramp-idm", **overrides)
+                      mv_kwargs=None, hv_policy="ramp-idm", roster="dynamic", **overrides)
 ```
 
 * `scenario`: a preset name (`"S1"`, `"S2"`, `"S3"`: the paper's Table II; `"random"`: a
@@ -108,6 +108,11 @@ merge_v3.parallel_env(scenario="S1", max_cycles=None, render_mode=None,
   they are); each is reset with the env's reset seed when its vehicle enters.
   `possible_agents`, observations, rewards and infos hold the agents only; an action for a
   built-in vehicle is an unknown agent key.
+* `roster`: `"dynamic"` (default: `agents` are the controlled vehicles on the road) or
+  `"fixed"` (every possible agent from reset to the end of the episode, for TorchRL and
+  BenchMARL: an absent vehicle has a zero observation, reward 0, `infos[agent]["active"] ==
+  False` and its action ignored; nobody terminates before the episode ends; docs/spec.md
+  section 5).
 * `**overrides`: scenario fields replaced for this env, validated like the rest, e.g.
   `duration_s=20`, `conv_length=80`, `mv_headway_mean=1.0` (one number: every MV), `n_av=2`,
   `av_share=0.5`, `n_lanes=2` (Table II: `mv_lanes`, each MV's starting lane). The fields `reaction_delay` (s, a whole number of steps, default 0.5),
@@ -140,7 +145,11 @@ merge_v3.parallel_env(scenario="S1", max_cycles=None, render_mode=None,
   two-lane drivers' lane changes became safe once the new follower responds and impose at most
   2 m/s^2, a driver mid-change follows both lanes' leaders, a lane-1 driver sees a ramp vehicle
   mid-merge, and an arrival enters behind a vehicle beside the entry (two-lane trajectories
-  change; one lane's do not).
+  change; one lane's do not). Infos carry no named view any more (`infos[agent]["view"]` is
+  gone; `merge_marl.decode(agent, obs)` gives it): every info value is a number, which RL
+  libraries that turn infos into tensors need (TorchRL); infos gain `active`; the argument
+  `roster="fixed"` keeps every possible agent for the whole episode. Trajectories are
+  unchanged.
 
 * v2 (merge-marl 0.2, second release, mixed autonomy): several AVs and human ramp drivers. The AV observation grows from 56 to
   60 floats (fields 6-9: the ramp vehicle that concerns it, its ramp leader before its merge

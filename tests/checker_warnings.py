@@ -50,3 +50,7 @@ def assert_only(emitted: set[str], allowed: set[str] | frozenset[str]) -> None:
     """Every emitted warning is on the allow-list (exact strings)."""
     unexpected = sorted(set(emitted) - set(allowed))
     assert not unexpected, f"unexpected checker warnings: {unexpected}"
+
+#: api_test's notice for an all-zero observation: the fixed roster's absent vehicles (not yet
+#: arrived, gone, or an unused slot of the random family) observe zeros by definition.
+PZ_ABSENT_AGENT_ZERO_OBS = "UserWarning: Observation numpy array is all zeros."

@@ -100,7 +100,8 @@ def test_spaces_and_agents():
     for agent in env.agents:
         assert env.observation_space(agent).contains(obs[agent])
         assert "__all__" not in infos
-        assert set(infos[agent]) >= {"view", "collision", "merged", "merge_failed", "clipped"}
+        assert set(infos[agent]) >= {"collision", "merged", "merge_failed", "clipped"}
+        assert "view" not in infos[agent]  # the named view is merge_marl.decode
 
 
 def test_agents_stay_until_the_end_and_horizon_is_duration():

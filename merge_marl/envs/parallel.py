@@ -35,7 +35,6 @@ from merge_marl.sim import road
 from merge_marl.sim.observation import (
     AV_OBS_DIM,
     MV_OBS_DIM,
-    ObsView,
     av_observations,
     mv_observations,
 )
@@ -48,6 +47,9 @@ OBS_BOUND = 1.0e5
 #: Per-slot fields of :meth:`MergeParallelEnv.state`, after ``[t, collided, merge_failed]``.
 STATE_SLOT_FIELDS = ("active", "kind", "s", "v", "a", "y", "vy", "merged", "lane")
 _KIND_CODE = {"mv": KIND_MV, "av": KIND_AV, "hv": KIND_HV}
+#: ``roster`` modes: ``"dynamic"`` (agents join and leave with their vehicles) or ``"fixed"``
+#: (every possible agent from reset to the end; absent vehicles inactive).
+ROSTERS = ("dynamic", "fixed")
 
 
 def _as_floats(agent: str, action: Any) -> list[float]:
@@ -79,7 +81,8 @@ class MergeParallelEnv(ParallelEnv):
     def __init__(self, scenario: str | AnyScenario | dict = "S1", max_cycles: int | None = None,
                  render_mode: str | None = None, controlled: tuple[str, ...] = KINDS,
                  av_policy: Any = None, mv_policy: Any = "idm", mv_kwargs: dict | None = None,
-                 hv_policy: Any = "ramp-idm", **overrides: Any) -> None:
+                 hv_policy: Any = "ramp-idm", roster: str = "dynamic",
+                 **overrides: Any) -> None:
         """``scenario``: a preset name (``S1``-``S3``, ``random``, ``inflow-10/25/33/100``), a
         ``.toml``/``.json`` path, a mapping of fields or a scenario object; ``overrides``
         replace scenario fields (e.g. ``duration_s=20``); ``max_cycles`` caps the episode
@@ -92,11 +95,22 @@ class MergeParallelEnv(ParallelEnv):
         builds them), human ramp drivers by ``hv_policy`` (default ``ramp-idm``, with their
         headway and critical gaps), AVs by ``av_policy`` (a registered name or a class, one
         instance per AV; an instance for a single AV; required when AVs are not controlled).
-        Every built-in driver is reset with the env's reset seed when its vehicle enters."""
+        Every built-in driver is reset with the env's reset seed when its vehicle enters.
+
+        ``roster``: ``"dynamic"`` (default: ``agents`` are the controlled vehicles on the road;
+        they join and leave with them) or ``"fixed"`` (for libraries that need a fixed set of
+        agents, such as TorchRL and BenchMARL: every possible agent is in ``agents`` from reset
+        to the end of the episode; a vehicle not on the road, not yet arrived or gone, has a
+        zero observation, reward 0 and ``infos[agent]["active"] == False``, its action is
+        ignored, and nobody terminates before the episode ends; every step is one 0.1 s step)."""
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; "
                              f"valid: {self.metadata['render_modes']}")
         self.controlled = check_controlled(controlled)
+        if roster not in ROSTERS:
+            raise ValueError(f"unknown roster {roster!r}; valid: {list(ROSTERS)}")
+        self.roster = roster
+        self._fixed = roster == "fixed"
         if "av" in self.controlled and av_policy is not None:
             raise ValueError("av_policy drives the AVs inside the env: give it only when 'av' "
                              f"is not in controlled (controlled={self.controlled!r})")
@@ -115,6 +129,7 @@ class MergeParallelEnv(ParallelEnv):
         self.possible_agents: list[str] = []
         self.max_cycles = max_cycles  # sizes the pool (possible_agents) and the spaces
         self.agents: list[str] = []
+        self._acting: list[str] = []  # the controlled vehicles on the road (slot order)
         self._rng = np.random.default_rng()
         self.instance: Any = None
         self.world: World | None = None
@@ -157,6 +172,7 @@ class MergeParallelEnv(ParallelEnv):
             raise ValueError(f"scenario '{self.scenario.name}' has no vehicle of the "
                              f"controlled kinds {self.controlled} within {self.horizon} steps")
         self.possible_agents[:] = agents
+        self._possible_set = frozenset(agents)
         n = len(vehicles)
         self.n_slots = n
         self.state_space = spaces.Box(-np.inf, np.inf, (3 + len(STATE_SLOT_FIELDS) * n,),
@@ -220,13 +236,15 @@ class MergeParallelEnv(ParallelEnv):
             for agent in self._live:
                 self._new_driver(agent)
         self.world.refresh_neighbours()
+        if self._fixed:
+            self.agents = list(self.possible_agents)
         self._set_live(self._live)
         self._observe(self._live)
-        while not self.agents:  # no agent on the road yet: traffic runs on alone
+        while not self._acting and not self._fixed:  # no agent on the road yet: traffic runs
             if self._advance(*self._validated_actions({}))[3]:
                 raise RuntimeError(f"no vehicle of the controlled kinds {self.controlled} "
                                    f"entered within the horizon of {self.horizon} steps")
-        obs = {a: self._all_obs[a] for a in self.agents}
+        obs = self._reported_obs(self.agents)
         infos = self._infos(obs, ())
         if self.render_mode == "human":
             self.render()
@@ -238,13 +256,15 @@ class MergeParallelEnv(ParallelEnv):
         if not self.agents:
             raise RuntimeError("the episode is over; call reset()")
         accel, lateral = self._validated_actions(actions)  # raises before any state change
-        before = list(self.agents)
+        if self._fixed:
+            return self._fixed_step(accel, lateral)
+        before = list(self._acting)
         _, exited, entered, over = self._advance(accel, lateral)
         every = len(self._all_obs) == len(before)  # every observed vehicle is an agent
         obs = self._all_obs if every else {a: self._all_obs[a] for a in before}
         values = self._reward_buf.tolist()
         rewards = {a: values[self._slot[a]] for a in before}
-        while not over and not self.agents:  # no agent on the road: traffic runs on alone
+        while not over and not self._acting:  # no agent on the road: traffic runs on alone
             _, more_exited, more, over = self._advance(*self._validated_actions({}))
             exited += more_exited
             entered += [a for a in more if agent_kind(a) in self.controlled]
@@ -266,6 +286,35 @@ class MergeParallelEnv(ParallelEnv):
         if self.render_mode == "human":
             self.render()
         return obs, {a: rewards[a] for a in reported}, terminations, truncations, infos
+
+    def _fixed_step(self, accel: np.ndarray, lateral: np.ndarray):
+        """``step`` with the fixed roster: one physical step, every possible agent reported."""
+        agents = self.agents
+        _, exited, _, over = self._advance(accel, lateral)
+        obs = self._reported_obs(agents)
+        values = self._reward_buf.tolist()
+        on = self.world.active[0].tolist()
+        rewards = {a: values[self._slot[a]] if on[self._slot[a]] or a in exited else 0.0
+                   for a in agents}
+        infos = self._infos(obs, exited)
+        w = self.world
+        terminated = bool(w.collided[0]) or bool(w.merge_failed[0])
+        terminations = dict.fromkeys(agents, terminated)
+        truncations = dict.fromkeys(agents, over and not terminated)
+        if over:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terminations, truncations, infos
+
+    def _reported_obs(self, agents: list[str]) -> dict[str, np.ndarray]:
+        """The observations of ``agents``: their vehicles' (a vehicle that left this step: its
+        last one), zeros for the fixed roster's absent vehicles."""
+        seen = self._all_obs
+        if len(self._acting) == len(agents) == len(seen):  # every agent on the road, no other
+            return seen
+        return {a: seen[a] if a in seen else
+                np.zeros(self.observation_space(a).shape, dtype=np.float32) for a in agents}
 
     def _advance(self, accel: np.ndarray, lateral: np.ndarray
                  ) -> tuple[list[str], list[str], list[str], bool]:
@@ -301,10 +350,13 @@ class MergeParallelEnv(ParallelEnv):
         return stepped, exited, entered, over
 
     def _set_live(self, live: list[str]) -> None:
-        """The vehicles on the road (slot order) and, of them, the agents."""
+        """The vehicles on the road (slot order) and, of them, the acting agents (the dynamic
+        roster's ``agents``)."""
         self._live = live
-        self.agents = [a for a in live if agent_kind(a) in self.controlled]
-        self._agent_set = frozenset(self.agents)
+        self._acting = [a for a in live if agent_kind(a) in self.controlled]
+        self._agent_set = frozenset(self._acting)
+        if not self._fixed:
+            self.agents = self._acting
 
     # ------------------------------------------------------------------ traffic
     def _start_inflow(self) -> None:
@@ -386,16 +438,19 @@ class MergeParallelEnv(ParallelEnv):
                              f"{type(actions).__name__}")
         live = self._agent_set
         unknown = [a for a in actions if a not in live]
+        if unknown and self._fixed:  # an absent vehicle's action is ignored
+            unknown = [a for a in unknown if a not in self._possible_set]
+            actions = {a: x for a, x in actions.items() if a in live}
         if unknown:
             raise ValueError(f"unknown agent key(s) {unknown} in actions; live agents: "
                              f"{self.agents}")
-        missing = [a for a in self.agents if a not in actions]
+        missing = [a for a in self._acting if a not in actions]
         if missing:
             raise ValueError(f"missing action for agent(s) {missing}")
         # one flat vector [accelerations per slot, lateral speeds per slot], checked and
         # clipped in one call (an inactive slot's entries are finite and ignored by the core)
         buf = self._act_buf
-        self._fill(buf, actions, self.agents)
+        self._fill(buf, actions, self._acting)
         drivers = [a for a in self._live if a in self._drivers] if self._drivers else ()
         if drivers:
             if not np.isfinite(buf).all():  # name the agent before a built-in driver moves on
@@ -413,7 +468,7 @@ class MergeParallelEnv(ParallelEnv):
             self._raise_not_finite(actions, buf)
         if n_clipped:
             flags, n = self._act_clipped, self.n_slots
-            for agent in self.agents:
+            for agent in self._acting:
                 i = self._slot[agent]
                 if flags[i] or flags[n + i]:
                     self._clipped[agent] += 1
@@ -481,10 +536,11 @@ class MergeParallelEnv(ParallelEnv):
                 "step": int(w.step_count[0]), "all_merged": all_merged, "exited": False,
                 "merged": all_merged}
         out = {}
+        on = w.active[0].tolist()
         for a in obs:
             i = self._slot[a]
             info = base.copy()
-            info["view"] = ObsView(a, obs[a])
+            info["active"] = on[i]
             info["clipped"] = self._clipped[a]
             if self._is_ramp[i]:
                 info["merged"] = merged[i]

@@ -45,7 +45,6 @@ driving style: planners work only from what their agent observes.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -117,33 +116,6 @@ def is_av(agent: str) -> bool:
     """True for an agent that observes the AV layout: an AV (``av_k``) or a human ramp driver
     (``hv_k``)."""
     return agent.startswith(("av_", "hv_"))
-
-
-class ObsView(Mapping):
-    """The named view of an observation, decoded on first access (infos carry one per agent
-    per step; most steps nobody reads it). Compares equal to the dict :func:`decode` returns."""
-
-    __slots__ = ("_agent", "_obs", "_view")
-
-    def __init__(self, agent: str, obs: np.ndarray) -> None:
-        self._agent, self._obs, self._view = agent, obs, None
-
-    def _decoded(self) -> dict[str, Any]:
-        if self._view is None:
-            self._view = decode(self._agent, self._obs)
-        return self._view
-
-    def __getitem__(self, key: str) -> Any:
-        return self._decoded()[key]
-
-    def __iter__(self):
-        return iter(self._decoded())
-
-    def __len__(self) -> int:
-        return len(self._decoded())
-
-    def __repr__(self) -> str:
-        return f"ObsView({self._agent!r}, {self._decoded()!r})"
 
 
 def decode(agent: str, obs: np.ndarray) -> dict[str, Any]:

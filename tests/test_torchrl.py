@@ -1,0 +1,59 @@
+"""TorchRL's PettingZoo wrapper on the fixed roster (issue 23; the ``marl`` extra).
+
+``PettingZooWrapper(use_mask=True)`` builds its specs from the reset infos of every possible
+agent and turns info values into tensors: it needs the fixed roster (every possible agent from
+reset to the end) and numeric infos. Each family passes TorchRL's ``check_env_specs`` and rolls
+out up to 200 steps with a policy that holds every speed and steers the ramp vehicles in
+(random actions crash MVs into each other on two lanes within a step, which ends the
+episode)."""
+
+from __future__ import annotations
+
+import pytest
+
+import merge_marl
+
+pytestmark = pytest.mark.marl
+torch = pytest.importorskip("torch")
+pytest.importorskip("torchrl")
+
+from torchrl.envs.libs.pettingzoo import PettingZooWrapper  # noqa: E402
+from torchrl.envs.utils import check_env_specs  # noqa: E402
+
+
+def _zero_policy(env):
+    groups = list(env.group_map)
+
+    def policy(td):
+        for g in groups:
+            spec = env.full_action_spec[g, "action"]
+            action = torch.zeros(spec.shape, dtype=spec.dtype)
+            if g != "mv":
+                action[..., 1] = 1.0  # ramp vehicles steer in at 1 m/s
+            td.set((g, "action"), action)
+        return td
+
+    return policy
+
+
+@pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested")
+@pytest.mark.parametrize("scenario", ["S1", "random", "inflow-25", "inflow2-25"])
+def test_torchrl_wrapper_checks_specs_and_rolls_out(scenario):
+    env = PettingZooWrapper(env=merge_marl.parallel_env(scenario, roster="fixed",
+                                                        duration_s=30.0),
+                            use_mask=True, seed=0)
+    check_env_specs(env)
+    td = env.rollout(200, policy=_zero_policy(env), break_when_any_done=True)
+    steps = td.batch_size[0]  # 20 s of 30, or an episode end (MVs that do not react)
+    assert steps == 200 or (steps >= 50 and td["next", "done"][-1].all())
+    assert "mv" in env.group_map
+    # the fixed roster: every possible agent in every step, the absent ones inactive
+    first, ever = [], []
+    for g, agents in env.group_map.items():
+        active = td["next", g, "info", "active"].reshape(steps, len(agents))
+        first.append(active[0])
+        ever.append(active.any(0))
+    first, ever = torch.cat(first), torch.cat(ever)
+    assert ever.any()
+    if scenario.startswith("inflow"):  # vehicles arrive later: their slots start inactive
+        assert not first.all() and (ever & ~first.bool()).any()
