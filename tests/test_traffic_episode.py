@@ -103,9 +103,28 @@ def test_leaderboard_prints_the_traffic_table(tmp_path):
     assert "Terminal speed" not in md
 
 
-def test_run_episode_refuses_several_table_ii_avs_with_a_clear_error():
-    with pytest.raises(ValueError, match="n_av = 2"):
-        merge_marl.run_episode("S1", "egt", 0, n_av=2)
+def test_run_episode_scores_several_table_ii_avs_as_the_env_drives_them():
+    """run_episode("S1", "egt", seed, n_av=2): one EGT instance per AV, recorded through the
+    one Recorder (every vehicle's lateral position and lane occupancy), scored; the trajectory
+    is the PettingZoo env's with the same drivers built in."""
+    import numpy as np
+
+    ep = merge_marl.run_episode("S1", "egt", 1, n_av=2, duration_s=40.0)
+    tr = ep.trajectory
+    assert tr.agents[:2] == ["av_0", "av_1"] and len(tr.agents) == 7
+    assert tr.in_main[-1].all() and not ep.metrics["collision"] and ep.metrics["merged"]
+    assert not tr.in_main[0, :2].any() and tr.in_main[0, 2:].all()
+    assert np.isfinite(ep.metrics["max_jerk_mv"]) and ep.metrics["decision_ms_median"] > 0
+    env = merge_marl.parallel_env("S1", n_av=2, controlled=("av",), duration_s=40.0)
+    pols = {a: merge_marl.make_policy("egt") for a in env.possible_agents}
+    obs, _ = env.reset(seed=1)
+    for a, p in pols.items():
+        p.reset(a, 1)
+    s = [env.world.s[0, :7].copy()]
+    while env.agents:
+        obs, *_ = env.step({a: pols[a].act(obs[a]) for a in env.agents})
+        s.append(env.world.s[0, :7].copy())
+    np.testing.assert_array_equal(np.array(s), tr.s)
 
 
 def test_two_avs_on_a_table_ii_scenario_follow_each_other_and_both_merge():

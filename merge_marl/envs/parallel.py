@@ -535,17 +535,14 @@ class MergeParallelEnv(ParallelEnv):
         base = {"collision": bool(w.collided[0]), "merge_failed": bool(w.merge_failed[0]),
                 "step": int(w.step_count[0]), "all_merged": all_merged, "exited": False,
                 "merged": all_merged}
-        out = {}
         on = w.active[0].tolist()
-        for a in obs:
-            i = self._slot[a]
-            info = base.copy()
-            info["active"] = on[i]
-            info["clipped"] = self._clipped[a]
-            if self._is_ramp[i]:
+        slot, clipped, ramp = self._slot, self._clipped, self._is_ramp
+        out = {a: {**base, "active": on[slot[a]], "clipped": clipped[a]} for a in obs}
+        for a, info in out.items():
+            i = slot[a]
+            if ramp[i]:
                 info["merged"] = merged[i]
                 info["forced_stop"] = forced[i]
-            out[a] = info
         for a in exited:
             if a in out:
                 out[a]["exited"] = True

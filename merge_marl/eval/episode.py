@@ -84,9 +84,13 @@ def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, see
     ``counterfactual``: also simulate the same seed without the merging vehicles
     (:func:`run_counterfactual`) for the ``merge_induced_hard_brakes`` metric (NaN without it).
 
-    An inflow scenario runs :func:`merge_marl.eval.traffic_episode.run_traffic_episode` (every
-    AV its own ``av_policy`` instance, human ramp drivers ``ramp-idm``; its trajectory is the
-    traffic form and its metrics the traffic metrics).
+    Table II with several AVs (``n_av=k``): every AV its own ``av_policy`` instance; the
+    trajectory has every vehicle's lateral position and lane occupancy, the AV metrics and the
+    recorded decisions are ``av_0``'s, the latency the AVs' mean ``act`` time. An inflow
+    scenario runs :func:`merge_marl.eval.traffic_episode.run_traffic_episode` (every AV its own
+    ``av_policy`` instance, human ramp drivers ``ramp-idm``; its trajectory is the traffic form
+    and its metrics the traffic metrics). Both record through
+    :class:`merge_marl.eval.trajectory.Recorder`.
     """
     from merge_marl.sim.scenario import get_scenario, is_inflow
 
@@ -98,31 +102,27 @@ def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, see
         return _with_counterfactual(ep, scenario, seed, mv_policy, mv_kwargs, overrides) \
             if counterfactual else ep
     mv_kwargs = dict(mv_kwargs or {})
-    new_av = av_factory(av_policy, 1, av_kwargs)  # checks av_kwargs and the name first
-    new_mv = mv_factory(mv_policy, mv_kwargs)
-
     env = parallel_env(scenario, **overrides)
-    if env.scenario.n_av != 1:
-        raise ValueError(f"run_episode records the Table II scenarios with one AV, got n_av = "
-                         f"{env.scenario.n_av}; step several AVs through the PettingZoo env "
-                         "(merge_marl.parallel_env(..., n_av=k), each AV its own policy), or "
-                         "use an inflow scenario")
-    av = new_av(env.scenario)
+    n_av = env.scenario.n_av
+    new_av = av_factory(av_policy, n_av, av_kwargs)  # checks av_kwargs and the name
+    new_mv = mv_factory(mv_policy, mv_kwargs)
     obs, _ = env.reset(seed=seed)
     inst = env.instance
     agents = list(env.agents)
+    avs = {agent: new_av(env.scenario) for agent in agents[:n_av]}  # one instance per AV
     mvs = {agent: new_mv(float(h), inst)
-           for agent, h in zip(agents[1:], inst.headway, strict=True)}
-    av.reset("av_0", seed)
-    for agent, policy in mvs.items():
+           for agent, h in zip(agents[n_av:], inst.headway, strict=True)}
+    for agent, policy in (avs | mvs).items():
         policy.reset(agent, seed)
 
     if on_step is not None:
         on_step(env)
+    av = avs["av_0"]
     has_decision = hasattr(av, "last_decision")
     recorder = Recorder(agents, env.horizon, world=env.world)
     record = recorder.record_step
     clock = time.perf_counter
+    others = [(agent, policy) for agent, policy in avs.items() if agent != "av_0"]
     while env.agents:
         t0 = clock()
         av_action = av.act(obs["av_0"])
@@ -132,6 +132,12 @@ def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, see
             env.set_av_decision(decision)
         actions = {agent: policy.act(obs[agent]) for agent, policy in mvs.items()}
         actions["av_0"] = av_action
+        if others:  # several AVs: each its own instance; the latency is their mean
+            for agent, policy in others:
+                t0 = clock()
+                actions[agent] = policy.act(obs[agent])
+                elapsed += clock() - t0
+            elapsed /= n_av
         obs, _, _, _, _ = env.step(actions)
         record(env.world, decision, elapsed)
         if on_step is not None:

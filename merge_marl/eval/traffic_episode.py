@@ -41,7 +41,7 @@ from merge_marl.envs.drivers import (
 )
 from merge_marl.envs.parallel import parallel_env
 from merge_marl.eval import lanes, metrics, traffic
-from merge_marl.eval.trajectory import Episode, Trajectory, encode_decision, step_times
+from merge_marl.eval.trajectory import Episode, Recorder, Trajectory
 from merge_marl.registry import Policy, policy_name
 from merge_marl.sim import road
 
@@ -76,28 +76,9 @@ def run_traffic_episode(scenario: Any, av_policy: str | Policy | type, seed: int
             drivers[agent] = p
         return drivers[agent]
 
-    rows: list[np.ndarray] = []
-    n = len(vehicles)
-
-    gone = np.zeros(n, dtype=bool)
-
-    def record() -> None:
-        # on the road, or left at the exit in the step that led here (its exit position is
-        # what the throughput counts)
-        on = w.active[0] | (w.exited[0] & ~gone)
-        gone[:] = w.exited[0]
-        block = np.full((5, n), np.nan)
-        block[0, on], block[1, on], block[2, on] = w.s[0, on], w.v[0, on], w.a[0, on]
-        block[3, on] = w.y[0, on]
-        block[4] = on & w.merged[0]
-        rows.append(block)
-
-    record()
+    recorder = Recorder(vehicles, env.horizon, world=env.world, traffic=True)
     if on_step is not None:
         on_step(env)
-    table: dict[str, int] = {"": 0}
-    index: list[int] = []
-    ms: list[float] = []
     opponents: dict[str, dict[str, None]] = {}
     last_decision: dict[str, dict] = {}
     clock = time.perf_counter
@@ -117,21 +98,13 @@ def run_traffic_episode(scenario: Any, av_policy: str | Policy | type, seed: int
             else:
                 actions[agent] = p.act(obs[agent])
         d0 = last_decision.get("av_0") if "av_0" in actions else None
-        index.append(table.setdefault(encode_decision(d0), len(table)) if d0 else 0)
-        ms.append(1e3 * float(np.mean(times)) if times else NAN)
         if "av_0" in actions:
             env.set_av_decision(last_decision.get("av_0") or {})
         obs, _, _, _, _ = env.step(actions)
-        record()
+        recorder.record_step(w, d0, float(np.mean(times)) if times else NAN)
         if on_step is not None:
             on_step(env)
 
-    data = np.stack(rows)  # (T, 5, N)
-    T = data.shape[0]
-    in_main = data[:, 4] == 1.0
-    lateral = data[:, 3]
-    col = {a: i for i, a in enumerate(vehicles)}
-    y = lateral[:, col["av_0"]] if "av_0" in col else np.full(T, np.nan)
     failures = sum(int(d.get("solver_failures") or 0) for d in last_decision.values())
     extra = {
         "exit_s": float(env.scenario.exit_length),
@@ -140,22 +113,13 @@ def run_traffic_episode(scenario: Any, av_policy: str | Policy | type, seed: int
                              for k, v in (d.get("omega_hat") or {}).items()}
                          for a, d in last_decision.items()},
         "av_solver_failures": failures,
-        "forced_stops": [a for a in vehicles if w.forced_stop[0, col[a]]],
+        "forced_stops": [a for i, a in enumerate(vehicles) if w.forced_stop[0, i]],
         "n_av": int(arr.ramp_is_av.sum()),
     }
-    merge_step = w.merge_step[0]
-    merged_rows = [int(merge_step[col["av_0"]])] if "av_0" in col else [-1]
-    events = {"collision": T - 1 if bool(w.collided[0]) else -1, "merged": merged_rows[0],
-              "merge_failed": -1}
-    pad = T - len(index)
-    traj = Trajectory(
-        agents=vehicles, t=step_times(T), s=data[:, 0], v=data[:, 1], a=data[:, 2], y=y,
-        lateral=lateral, in_main=in_main, events=events,
-        crashed=[a for a in vehicles if w.crashed[0, col[a]]],
-        decision_table=list(table), decision_index=np.array(index + [0] * pad, np.int32),
-        decision_ms=np.array(ms + [NAN] * pad), scenario=inst.name, seed=seed,
-        omega_true=inst.omega, headway=inst.headway, conv_length=inst.conv_length,
-        av_policy=policy_name(av_policy), mv_policy=policy_name(mv_policy), extra=extra)
+    traj = recorder.finish(
+        w, scenario=inst.name, seed=seed, omega_true=inst.omega, headway=inst.headway,
+        conv_length=inst.conv_length, av_policy=policy_name(av_policy),
+        mv_policy=policy_name(mv_policy), extra=extra)
     env.close()
     return Episode(trajectory=traj, metrics=traffic_metrics(traj))
 

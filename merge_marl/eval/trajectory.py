@@ -417,22 +417,36 @@ class Episode:
 
 class Recorder:
     """Fills a :class:`Trajectory` from a running env's :class:`~merge_marl.sim.world.World` (a
-    batch of one: the PettingZoo env's).
+    batch of one: the PettingZoo env's), for every family: the one recorder of
+    :func:`merge_marl.run_episode` and the traffic runner.
 
     ``Recorder(agents, max_steps, world=world)`` records the initial state; after every env
     step call :meth:`record_step` with the world, the AV's decision record for the step and the
-    seconds its ``act`` took; then :meth:`finish`. A step costs three raw byte copies of the
-    world's ``s``, ``v``, ``a`` rows (``ndarray.tobytes``, exact and the cheapest copy NumPy
-    offers for a handful of floats), a float, and a dict comparison for the decision.
+    seconds its ``act`` took; then :meth:`finish`. A step costs raw byte copies of the world's
+    ``s``, ``v``, ``a`` rows (``ndarray.tobytes``, exact and the cheapest copy NumPy offers for
+    a handful of floats), a float, and a dict comparison for the decision.
+
+    Forms: **Table II** (the default; columns = ``agents`` = the world's first slots, ``av_0``
+    first): with one AV the AV's ``y`` only (and every vehicle's on several lanes), the lane
+    occupancy following from the AV's merge step; with several AVs every vehicle's ``y`` and
+    merged flag (``lateral``, ``in_main``). **Traffic** (``traffic=True``; columns = every
+    slot, ``agents`` the world's vehicles in slot order): also each vehicle's presence, NaN
+    where it is not on the road (not yet arrived, or gone before the step that led to the row:
+    a vehicle that left at the exit keeps its exit position in that row, which the throughput
+    counts), ``in_main`` its merged flag where present.
     """
 
-    def __init__(self, agents: list[str], max_steps: int, world=None) -> None:
-        """``agents``: the episode's agents (``av_0`` first; padding slots of a wider world are
-        dropped); ``max_steps``: the most steps to accept; ``world``: record its current state
-        as row 0 (or call :meth:`record_state`)."""
+    def __init__(self, agents: list[str], max_steps: int, world=None,
+                 traffic: bool = False) -> None:
+        """``agents``: the episode's agents (``av_0`` first, Table II; padding slots of a wider
+        world are dropped) or, ``traffic``, every vehicle in slot order; ``max_steps``: the
+        most steps to accept; ``world``: record its current state as row 0 (or call
+        :meth:`record_state`)."""
         self.agents = list(agents)
+        self._traffic = bool(traffic)
         self._max_rows = max_steps + 1
         self._rows: list[bytes] = []
+        self._flags: list[bytes] = []
         self._ys: list[float] = []
         self._ms: list[float] = []
         self._index: list[int] = []
@@ -454,7 +468,11 @@ class Recorder:
             if not all(x.dtype == np.float64 for x in (world.s, world.v, world.a, world.y)):
                 raise ValueError("the recorder expects float64 world arrays")
             self._width = shape[1]
-            self._lanes = int(world.n_lanes[0]) > 1  # several lanes: every vehicle's y too
+            ramps = sum(not a.startswith("mv_") for a in self.agents)
+            # every vehicle's merged flag: traffic, or several ramp vehicles in Table II
+            self._merged = self._traffic or ramps > 1
+            # every vehicle's y: several lanes, or the merged flags above
+            self._lanes = int(world.n_lanes[0]) > 1 or self._merged
         elif len(self._rows) >= self._max_rows:
             raise RuntimeError("the recorder is full: more steps than max_steps")
         self._append(world)
@@ -462,6 +480,10 @@ class Recorder:
     def _append(self, world) -> None:
         row = world.s.tobytes() + world.v.tobytes() + world.a.tobytes()
         self._rows.append(row + world.y.tobytes() if self._lanes else row)
+        if self._merged:
+            flags = world.merged.tobytes()
+            self._flags.append(flags + world.active.tobytes() + world.exited.tobytes()
+                               if self._traffic else flags)
         self._ys.append(world.y.item(0))
 
     def record_step(self, world, decision: dict | None, seconds: float) -> None:
@@ -497,11 +519,27 @@ class Recorder:
         fields = 4 if self._lanes else 3
         state = np.frombuffer(b"".join(self._rows), dtype=np.float64).reshape(k, fields,
                                                                               self._width)
+        s, v, a = (state[:, f, :n].copy() for f in range(3))
+        y = np.array(self._ys)
         if self._lanes:  # every vehicle's lateral position (m)
             meta.setdefault("lateral", state[:, 3, :n].copy())
+        if self._merged:
+            flags = np.frombuffer(b"".join(self._flags), dtype=np.bool_).reshape(
+                k, 3 if self._traffic else 1, self._width)[:, :, :n]
+            in_main = flags[:, 0].copy()
+            if self._traffic:  # on the road, or left at the exit in the step that led here
+                exited = flags[:, 2]
+                on = flags[:, 1] | (exited & ~np.vstack((np.zeros((1, n), bool), exited[:-1])))
+                for x in (s, v, a, meta["lateral"]):
+                    x[~on] = np.nan
+                in_main &= on
+            meta.setdefault("in_main", in_main)
+            col = self.agents.index("av_0") if "av_0" in self.agents else -1
+            y = meta["lateral"][:, col].copy() if col >= 0 else np.full(k, np.nan)
+        col = self.agents.index("av_0") if "av_0" in self.agents else -1
         events = {
             "collision": last if bool(world.collided[0]) else -1,
-            "merged": int(world.merge_step[0, 0]),
+            "merged": int(world.merge_step[0, col]) if col >= 0 else -1,
             "merge_failed": last if bool(world.merge_failed[0]) else -1,
         }
         crashed = [a for i, a in enumerate(self.agents) if world.crashed[0, i]]
@@ -509,11 +547,9 @@ class Recorder:
         pad = k - len(self._index)
         index = np.array(self._index + [0] * pad, dtype=np.int32)
         ms = np.array(self._ms + [np.nan] * pad) * 1e3
-        return Trajectory(agents=self.agents, t=step_times(k), s=state[:, 0, :n].copy(),
-                          v=state[:, 1, :n].copy(), a=state[:, 2, :n].copy(),
-                          y=np.array(self._ys), events=events, crashed=crashed,
-                          decision_table=list(self._table), decision_index=index,
-                          decision_ms=ms, dt=road.TS, **meta)
+        return Trajectory(agents=self.agents, t=step_times(k), s=s, v=v, a=a, y=y,
+                          events=events, crashed=crashed, decision_table=list(self._table),
+                          decision_index=index, decision_ms=ms, dt=road.TS, **meta)
 
 
 def _decision_texts(self: Trajectory) -> np.ndarray:
