@@ -430,7 +430,41 @@ def test_an_arrival_enters_behind_a_vehicle_beside_the_entry():
     assert not ep.metrics["collision"]
 
 
-@pytest.mark.parametrize("seed", [72359, 73973])
+def test_a_car_moves_sideways_only_while_it_rolls():
+    """Two-lane soak, NE-MPC, seed 107195: a driver standing beside the waiting AV moved into
+    lane 1 and back at 0 m/s. Its lateral speed is at most 0.6 times its speed: no change starts
+    below 2 m/s, and one in progress slows with it."""
+    o = _obs(s=0.0, v=10.0, leader_present=1, leader_s=20.0, leader_v=6.0, lane=0, y=W,
+             left_lane=1)
+    a_c = max(_idm(10.0, 15.0, 4.0), -6.0)
+    assert _decide(o, command=a_c)[0] == 1
+    o[MV_INDEX["v"]] = 1.9  # below 2 m/s: it stays
+    o[MV_INDEX["leader_v"]] = 0.0
+    assert _decide(o, command=-2.0)[:2] == (0, 0.0)
+    # a change in progress at 1 m/s: 0.6 m/s sideways
+    one = lambda x, dt=np.float64: np.full((1, 1), x, dtype=dt)  # noqa: E731
+    o[MV_INDEX["v"]], o[MV_INDEX["y"]] = 1.0, 1.5 * W
+    direction, target, own_y = one(1, np.int8), one(2 * W), one(1.5 * W)
+    wait, courtesy, lateral = one(0, np.int64), one(False, bool), one(0.0)
+    lane_change_step(o.reshape(1, 1, -1), one(1.5), one(0.5), PRM, KEEP_RIGHT, one(0.0),
+                     one(False, bool), direction, target, own_y, wait, courtesy, lateral)
+    assert lateral[0, 0] == pytest.approx(0.6) and own_y[0, 0] == pytest.approx(1.5 * W + 0.06)
+
+
+def test_a_changing_vehicle_observes_its_own_lanes_leader():
+    """Two-lane soak, NE-MPC, seed 109360: a driver changing into lane 0 followed the nearer
+    leader of lane 1 and never saw the braking one of lane 0. On several lanes an MV's own
+    leader and follower are its lane's (the lane its centre is in); the other lane it occupies
+    is in the adjacent fields."""
+    # 0 changing from lane 1 into lane 0 (centre in lane 0) at s=0; 1 in lane 1 at 10; 2 in
+    # lane 0 at 30
+    w = _world([0.0, 10.0, 30.0], [1.4 * W, 2 * W, W])
+    assert w.leader[0, 0] == 1  # the nearest in either lane it occupies
+    o = decode("mv_0", mv_observations(w)[0, 0].astype(np.float32))
+    assert o["lane"] == 0 and o["leader_s"] == 30.0 and o["left_leader_s"] == 10.0
+
+
+@pytest.mark.parametrize("seed", [72359, 73973, 107195, 109360])
 def test_regression_a_change_out_of_the_lane_end_standoff_is_safe_once_the_follower_responds(
         seed):
     """Two-lane soak, NE-MPC, seeds 72359 and 73973 (docs/seeds.md, regression): an MV braking

@@ -152,6 +152,16 @@ def check_inflow_avs(ns, lines, cwd):
     assert all(type(p).__name__ == "PGamePolicy" for p in ns["planners"].values())
 
 
+def check_torchrl(ns, lines, cwd):
+    env = ns["env"]
+    assert set(env.group_map) == {"mv", "av", "hv"}
+    assert len(ns["rollout"]) == 50
+    printed = [line for line in lines if line.startswith("tensor(")]  # torchrl logs too
+    assert len(printed) == 1
+    on_road = float(printed[0].removeprefix("tensor(").removesuffix(")"))
+    assert on_road == ns["rollout"]["next", "mv", "info", "active"][-1].sum().item() > 0
+
+
 #: ``snippet of the block's code -> checker(namespace, stdout lines, working directory)``
 def check_lanes(ns, lines, cwd):
     assert lines[0] == "1"  # the MV agent reached lane 1
@@ -171,6 +181,7 @@ CHECKS: dict[str, Callable] = {
     '"inflow-25", controlled=("av", "hv")': check_inflow_agents,
     '"inflow-33", controlled=("av",)': check_inflow_avs,
     'parallel_env("S1", n_lanes=2': check_lanes,
+    "PettingZooWrapper(env=merge_marl": check_torchrl,
 }
 
 
@@ -193,6 +204,8 @@ def test_every_checker_matches_one_block():
 @pytest.mark.parametrize("index", range(len(BLOCKS)))
 def test_readme_example_runs(index, tmp_path, monkeypatch, capsys):
     check = _checker(BLOCKS[index])
+    if "torchrl" in BLOCKS[index]:  # the marl extra's example
+        pytest.importorskip("torchrl")
     monkeypatch.chdir(tmp_path)
     ns: dict = {}
     capsys.readouterr()

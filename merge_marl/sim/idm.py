@@ -346,6 +346,7 @@ def reactive_idm(obs, headway, omega, prm, game, accel, reactive, yielding, last
                 # at 2 m/s slower)
                 a_real = _acc_blend(a_real, v, o[5], o[6], gap, a_max, b, min_gap, cool)
             off = o[18] - (o[17] + 1.0) * lane_w  # changing lanes: in both, it follows both
+            a2 = math.inf  # behind the other lane's leader (every branch below)
             if abs(off) > 1e-6 and (o[19] > 0.5 or o[28] > 0.5):
                 side = 19 if off > 0.0 else 28
                 if o[side] > 0.5 and o[side + 1] > 0.5:
@@ -420,7 +421,7 @@ def reactive_idm(obs, headway, omega, prm, game, accel, reactive, yielding, last
                 a = min(a_real, a_virtual)
             else:
                 a = min(_idm(v, gap, dv, has_leader, hw, s0, a_max, b, delta, v0 + boost,
-                             min_gap), a_max)
+                             min_gap), a_max, a2)
             if v3 and _real_conflict(o[14], v, av_s, av_v, av_gap, length, conflict_ttc):
                 a_idm = _idm(v, av_gap, v - av_v, True, hw, s0, a_max, b, delta, v0, min_gap)
                 a = min(a, _acc_blend(a_idm, v, av_v, o[13], av_gap, a_max, b, min_gap, cool))

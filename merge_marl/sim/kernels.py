@@ -401,8 +401,13 @@ def mv_observations(s, v, a, y, active, ramp, merged, leader, follower, n_lanes,
             out[b, i, 0] = s[b, i]
             out[b, i, 1] = v[b, i]
             out[b, i, 2] = a[b, i]
-            _put_neighbour(out, b, i, 3, s, v, a, leader[b, i])
-            _put_neighbour(out, b, i, 7, s, v, a, follower[b, i])
+            if n_lanes[b] > 1 and active[b, i]:  # its lane's (one changing: the other
+                k = lane[b, i]                     # lane's are in the adjacent fields)
+                _put_neighbour(out, b, i, 3, s, v, a, lane_leader[b, i, k])
+                _put_neighbour(out, b, i, 7, s, v, a, lane_follower[b, i, k])
+            else:
+                _put_neighbour(out, b, i, 3, s, v, a, leader[b, i])
+                _put_neighbour(out, b, i, 7, s, v, a, follower[b, i])
             c = -1
             if active[b, i]:
                 if n_lanes[b] > 1 and not occupies(y[b, i], 0):

@@ -59,6 +59,13 @@ LANE_CHANGE_COOLDOWN: float = 1.0
 #: by choice: with it the human-only two-lane traffic braked hard at lane changes several times
 #: as often as on one lane (development seeds 21285-21296).
 DRIVER_B_SAFE: float = 2.0
+#: A car moves sideways only while it rolls: its lateral speed is at most ``LATERAL_SLOPE``
+#: times its speed (a heading of 31 degrees, about the most a driver steers in a lane
+#: change), so a change starts only at ``LANE_CHANGE_SPEED / LATERAL_SLOPE`` = 2 m/s or more
+#: and one in progress slows with the car (chosen; a driver standing beside a waiting ramp
+#: vehicle moved into lane 1 and straight back at 0 m/s, in front of the driver behind it:
+#: two-lane soak, NE-MPC, seed 107195).
+LATERAL_SLOPE: float = 0.6
 #: A change has arrived when this close to the target centre (m).
 _ARRIVED = 1.0e-6
 
@@ -67,12 +74,12 @@ def mobil_vector(p: MobilParams, cooldown: float = LANE_CHANGE_COOLDOWN) -> np.n
     """The MOBIL parameters as the kernel reads them: ``[p_mean, b_safe, threshold, bias,
     keep_right, cooldown steps, lane change speed (m/s), Ts (s), lane width (m), A_MIN,
     A_MAX (m/s^2)]`` then the gap acceptance's ``[lead and lag critical gaps (s), lead and lag
-    space minimums (m), V_MIN (m/s), B_SAFE (m/s^2), reaction (s)]``."""
+    space minimums (m), V_MIN (m/s), B_SAFE (m/s^2), reaction (s)]`` and the lateral slope."""
     return np.array([p.politeness, p.b_safe, p.threshold, p.bias,
                      1.0 if p.rule == "keep_right" else 0.0, round(cooldown / road.TS),
                      road.LANE_CHANGE_SPEED, road.TS, road.LANE_WIDTH, road.A_MIN, road.A_MAX,
                      ga.LEAD_MEDIAN_S, ga.LAG_MEDIAN_S, ga.MIN_SPACE_GAP, ga.MIN_LAG_SPACE_GAP,
-                     ga.V_MIN, ga.B_SAFE, ga.SAFETY_REACTION_S])
+                     ga.V_MIN, ga.B_SAFE, ga.SAFETY_REACTION_S, LATERAL_SLOPE])
 
 
 @njit(cache=True)
@@ -155,7 +162,7 @@ def lane_change_step(obs, headway, omega, prm, mob, command, reactive, direction
     (steps before it may decide again), ``courtesy`` (bool: the change in progress, or the last
     one, left lane 0 for a merging vehicle: counting it, or reacting to it). Writes ``lateral``
     (m/s, its lateral speed command)."""
-    lc_speed, ts, cooldown, lane_w = mob[6], mob[7], int(mob[5]), mob[8]
+    lc_speed, ts, cooldown, lane_w, slope = mob[6], mob[7], int(mob[5]), mob[8], mob[18]
     thr, p_mean = mob[2], mob[0]
     for i in range(obs.shape[0]):
         for k in range(obs.shape[1]):
@@ -163,9 +170,10 @@ def lane_change_step(obs, headway, omega, prm, mob, command, reactive, direction
             if own_y[i, k] != own_y[i, k]:
                 own_y[i, k] = o[18]
             lateral[i, k] = 0.0
+            lc_now = min(lc_speed, slope * max(o[1], 0.0))  # it moves sideways as it rolls
             if direction[i, k] != 0:
                 rest = target[i, k] - own_y[i, k]
-                vy = min(lc_speed, abs(rest) / ts)
+                vy = min(lc_now, abs(rest) / ts)
                 vy = vy if rest > 0.0 else -vy
                 own_y[i, k] += vy * ts
                 lateral[i, k] = vy
@@ -178,6 +186,8 @@ def lane_change_step(obs, headway, omega, prm, mob, command, reactive, direction
                 wait[i, k] -= 1
                 continue
             if o[19] < 0.5 and o[28] < 0.5:  # one lane: nowhere to go
+                continue
+            if lc_now < lc_speed:  # too slow to start a change
                 continue
             centre = math.floor(own_y[i, k] / lane_w + 0.5)  # its lane + 1
             if abs(o[17] + 1.0 - centre) > 0.5:
