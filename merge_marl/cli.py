@@ -195,15 +195,22 @@ def _add_progress(g: argparse.ArgumentParser | argparse._ArgumentGroup,
                    help=f"never show {what}")
 
 
-def _sweep(tasks: list, args: argparse.Namespace, out: Path):
-    from merge_marl.eval.runner import default_workers, run_sweep
+def _sweep(tasks: list, args: argparse.Namespace, out: Path, figure_seed: int | None = None):
+    """Run the sweep; with ``figure_seed``, the workers also draw that seed's episode figures
+    (:func:`merge_marl.eval.runner.run_task_drawing`)."""
+    import functools
+
+    from merge_marl.eval.runner import default_workers, run_sweep, run_task, run_task_drawing
 
     workers = args.workers if args.workers is not None else default_workers()
     client = (connect_scheduler(args.scheduler, args.scheduler_timeout) if args.scheduler
               else None)
     try:
+        task_fn = (run_task if figure_seed is None
+                   else functools.partial(run_task_drawing, figure_seed))
         res = run_sweep(tasks, workers=workers, scheduler=client,
-                        checkpoint_dir=out / ".checkpoints", progress=args.progress)
+                        checkpoint_dir=out / ".checkpoints", progress=args.progress,
+                        task_fn=task_fn)
     finally:
         if client is not None:
             client.close()
@@ -246,7 +253,7 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
     seeds = list(range(args.seed_start, args.seed_start + args.seeds))
     tasks = make_tasks(policies, args.scenarios, seeds, overrides, args.mv_policy)
     out = Path(args.out)
-    res = _sweep(tasks, args, out)
+    res = _sweep(tasks, args, out, None if args.no_figures else seeds[0])
     config = {"policies": list(policies), "scenarios": list(args.scenarios), "seeds": seeds,
               "overrides": overrides, "mv_policy": args.mv_policy}
     result = write_outputs(res.rows, out, policies, args.scenarios, config,
@@ -273,7 +280,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     from merge_marl.eval.files import write_atomic
     from merge_marl.eval.leaderboard import episode_figures, write_episodes
-    from merge_marl.eval.runner import make_tasks, rows_to_frame
+    from merge_marl.eval.runner import FIGURE_KEY, make_tasks, rows_to_frame
 
     overrides = parse_overrides(args.overrides)
     _check_sweep_args([args.policy], [args.scenario], overrides, args.mv_policy, args.seeds,
@@ -281,7 +288,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     seeds = list(range(args.seed_start, args.seed_start + args.seeds))
     out = Path(args.out or f"results/run-{args.policy}-{Path(args.scenario).stem}")
     tasks = make_tasks([args.policy], [args.scenario], seeds, overrides, args.mv_policy)
-    res = _sweep(tasks, args, out)
+    res = _sweep(tasks, args, out, None if args.no_figures else seeds[0])
+    drawn = {(r["policy"], r["scenario"]): r.pop(FIGURE_KEY) for r in res.rows
+             if FIGURE_KEY in r}
     df = rows_to_frame(res.rows)
     write_episodes(df, out / "episodes.parquet")
     write_atomic(out / "episodes.csv", df.to_csv(index=False).encode())
@@ -292,7 +301,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(df[shown].to_string(index=False))
     if not args.no_figures:
         paths, failures = episode_figures([args.policy], [args.scenario], seeds[0], out,
-                                          overrides, args.mv_policy)
+                                          overrides, args.mv_policy, drawn)
         for msg in failures:
             print(f"episode figure not drawn: {msg}", file=sys.stderr)
         for p in paths:

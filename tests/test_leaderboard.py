@@ -165,3 +165,26 @@ def test_columns_per_scenario_add_the_lane_columns_on_several_lanes():
     assert two[:len(lb.TRAFFIC_COLUMNS)] == names("inflow-25")
     assert {"throughput_vph_lane0", "throughput_vph_lane1", "courtesy_per_merge"} <= set(two)
     assert "lane_changes_per_vkm" in names("benchmarks/scenarios/random-2lane.toml")
+
+
+def test_the_workers_draw_the_episode_figures_without_a_second_run(tmp_path, monkeypatch):
+    """Issue 23: the leaderboard's episode figures (the first seed, per policy x scenario)
+    are drawn where the episode ran, from its trajectory: no episode is run twice, and the
+    figure is the one drawn from a fresh run of that seed."""
+    from merge_marl.cli import main
+    from merge_marl.eval import runner
+    from merge_marl.eval.plotting import episode_figure
+
+    calls = []
+    real = runner.episode_for
+    monkeypatch.setattr(runner, "episode_for", lambda *a, **k: calls.append(a) or real(*a, **k))
+    out = tmp_path / "lb"
+    assert main(["leaderboard", "--policies", "pgame", "--scenarios", "S1", "--seeds", "2",
+                 "--out", str(out), "--workers", "1", "--no-progress"]) == 0
+    assert len(calls) == 2  # the two episodes, once each
+    drawn = (out / "figures" / "episode_pgame_S1_seed0.png").read_bytes()
+    again = episode_figure(merge_marl.run_episode("S1", "pgame", 0).trajectory,
+                           tmp_path / "again.png").read_bytes()
+    assert drawn == again
+    frame = __import__("pandas").read_parquet(out / "episodes.parquet")
+    assert runner.FIGURE_KEY not in frame.columns and len(frame) == 2

@@ -371,21 +371,30 @@ def draw_bar_chart(doc: Mapping[str, Any], column: Column):
 
 def episode_figures(policies: Sequence[str], scenarios: Sequence[str], seed: int,
                     out_dir: Path, overrides: Mapping[str, Any] | None = None,
-                    mv_policy: str = "idm") -> tuple[list[Path], list[str]]:
-    """Re-run ``seed`` (deterministic) for each policy x scenario and draw its episode figure
-    (:func:`merge_marl.eval.plotting.episode_figure`). Returns the paths and the failures'
-    messages."""
+                    mv_policy: str = "idm", drawn: Mapping[tuple[str, str], str] | None = None
+                    ) -> tuple[list[Path], list[str]]:
+    """The episode figure (:func:`merge_marl.eval.plotting.episode_figure`) of ``seed`` for
+    each policy x scenario: the one the sweep's worker drew (``drawn[(policy, scenario)]``,
+    base64 PNG, :func:`merge_marl.eval.runner.run_task_drawing`), else ``seed`` re-run here
+    (deterministic; no counterfactual, the figure does not read it). Returns the paths and the
+    failures' messages."""
+    import base64
+
     from merge_marl.eval.plotting import episode_figure
     from merge_marl.eval.runner import episode_for
 
     out_dir.mkdir(parents=True, exist_ok=True)
     paths, failures = [], []
+    drawn = drawn or {}
     for p in policies:
         for sc in scenarios:
             name = f"episode_{p}_{Path(sc).stem}_seed{seed}.png"
             try:
-                ep = episode_for(p, sc, seed, mv_policy, overrides)
-                episode_figure(ep.trajectory, out_dir / name)  # written atomically
+                if (p, sc) in drawn:
+                    write_atomic(out_dir / name, base64.b64decode(drawn[(p, sc)]))
+                else:
+                    ep = episode_for(p, sc, seed, mv_policy, overrides, counterfactual=False)
+                    episode_figure(ep.trajectory, out_dir / name)  # written atomically
                 paths.append(out_dir / name)
             except Exception as exc:  # reported by the caller, never silent
                 failures.append(f"{p} on {sc} seed {seed}: {type(exc).__name__}: {exc}")
@@ -405,8 +414,12 @@ def write_outputs(rows: Sequence[Mapping[str, Any]], out_dir: str | Path,
                   config: Mapping[str, Any], figures: bool = True) -> dict[str, Any]:
     """Write every output of a leaderboard sweep into ``out_dir``; returns the JSON document
     and ``"paths"``/``"figure_failures"`` for the caller to report."""
-    from merge_marl.eval.runner import rows_to_frame
+    from merge_marl.eval.runner import FIGURE_KEY, rows_to_frame
 
+    seed0 = min(config["seeds"])
+    drawn = {(r["policy"], r["scenario"]): r[FIGURE_KEY] for r in rows
+             if r.get(FIGURE_KEY) and r["seed"] == seed0}
+    rows = [{k: v for k, v in r.items() if k != FIGURE_KEY} for r in rows]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     write_episodes(rows_to_frame(rows), out / "episodes.parquet")
@@ -419,9 +432,9 @@ def write_outputs(rows: Sequence[Mapping[str, Any]], out_dir: str | Path,
     failures: list[str] = []
     if figures:
         paths += bar_charts(doc, out / "figures")
-        seed0 = min(config["seeds"])
         figs, failures = episode_figures(policies, scenarios, seed0, out / "figures",
-                                         config.get("overrides"), config.get("mv_policy", "idm"))
+                                         config.get("overrides"), config.get("mv_policy", "idm"),
+                                         drawn)
         paths += figs
     return {"doc": doc, "markdown": md, "paths": paths, "figure_failures": failures}
 

@@ -153,6 +153,19 @@ def run_task(task: Task) -> dict[str, Any]:
     return _row(task, counterfactual=True)
 
 
+#: The row key that carries a leaderboard episode figure (PNG bytes, base64) from the worker
+#: that ran the episode to the client; never a column (the client removes it).
+FIGURE_KEY = "_figure_png"
+
+
+def run_task_drawing(figure_seed: int, task: Task) -> dict[str, Any]:
+    """:func:`run_task`; for the seed ``figure_seed``, also the episode figure
+    (:func:`merge_marl.eval.plotting.episode_figure`) drawn where the episode ran, from its
+    trajectory, into ``row[FIGURE_KEY]``: the leaderboard's figures cost no second run and are
+    drawn on the workers, in parallel (use ``functools.partial(run_task_drawing, seed)``)."""
+    return _row(task, counterfactual=True, figure=task.seed == figure_seed)
+
+
 def run_task_without_counterfactual(task: Task) -> dict[str, Any]:
     """:func:`run_task` without the counterfactual (``merge_induced_hard_brakes`` is NaN): for
     sweeps that read other columns only (a ``task_fn`` of :func:`run_sweep`), at about half
@@ -160,7 +173,19 @@ def run_task_without_counterfactual(task: Task) -> dict[str, Any]:
     return _row(task, counterfactual=False)
 
 
-def _row(task: Task, counterfactual: bool) -> dict[str, Any]:
+def _figure_png(trajectory: Any) -> str:
+    """The episode figure of ``trajectory`` as base64 PNG text."""
+    import base64
+    import tempfile
+
+    from merge_marl.eval.plotting import episode_figure
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = episode_figure(trajectory, Path(tmp) / "episode.png")
+        return base64.b64encode(path.read_bytes()).decode("ascii")
+
+
+def _row(task: Task, counterfactual: bool, figure: bool = False) -> dict[str, Any]:
     row: dict[str, Any] = {"policy": task.policy, "scenario": task.scenario, "seed": task.seed}
     t0 = time.perf_counter()
     try:
@@ -172,6 +197,8 @@ def _row(task: Task, counterfactual: bool) -> dict[str, Any]:
             raise RuntimeError(f"metrics use reserved column names {sorted(clash)}")
         row.update(metrics)
         row["error"] = ""
+        if figure:
+            row[FIGURE_KEY] = _figure_png(episode.trajectory)
     except Exception as exc:  # the sweep goes on; the row says what happened
         tb = traceback.extract_tb(exc.__traceback__)
         where = f" (at {Path(tb[-1].filename).name}:{tb[-1].lineno})" if tb else ""
