@@ -39,6 +39,7 @@ OPTIONAL = {
     "stable_baselines3": 'the rl extra: pip install -e ".[rl]"',
     "torch": 'the rl extra: pip install -e ".[rl]"',
     "supersuit": "pip install supersuit",
+    "torchrl": 'the marl extra: pip install -e ".[marl]"',
 }
 TIMEOUT_S = 300
 
