@@ -280,7 +280,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     from merge_marl.eval.files import write_atomic
     from merge_marl.eval.leaderboard import episode_figures, write_episodes
-    from merge_marl.eval.runner import FIGURE_KEY, make_tasks, rows_to_frame
+    from merge_marl.eval.runner import make_tasks, rows_to_frame, take_figures
 
     overrides = parse_overrides(args.overrides)
     _check_sweep_args([args.policy], [args.scenario], overrides, args.mv_policy, args.seeds,
@@ -289,9 +289,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out or f"results/run-{args.policy}-{Path(args.scenario).stem}")
     tasks = make_tasks([args.policy], [args.scenario], seeds, overrides, args.mv_policy)
     res = _sweep(tasks, args, out, None if args.no_figures else seeds[0])
-    drawn = {(r["policy"], r["scenario"]): r.pop(FIGURE_KEY) for r in res.rows
-             if FIGURE_KEY in r}
-    df = rows_to_frame(res.rows)
+    drawn, rows = take_figures(res.rows)
+    df = rows_to_frame(rows)
     write_episodes(df, out / "episodes.parquet")
     write_atomic(out / "episodes.csv", df.to_csv(index=False).encode())
     shown = [c for c in ("seed", "collision", "merged", "merge_time", "mean_jerk_mv",

@@ -414,12 +414,10 @@ def write_outputs(rows: Sequence[Mapping[str, Any]], out_dir: str | Path,
                   config: Mapping[str, Any], figures: bool = True) -> dict[str, Any]:
     """Write every output of a leaderboard sweep into ``out_dir``; returns the JSON document
     and ``"paths"``/``"figure_failures"`` for the caller to report."""
-    from merge_marl.eval.runner import FIGURE_KEY, rows_to_frame
+    from merge_marl.eval.runner import rows_to_frame, take_figures
 
     seed0 = min(config["seeds"])
-    drawn = {(r["policy"], r["scenario"]): r[FIGURE_KEY] for r in rows
-             if r.get(FIGURE_KEY) and r["seed"] == seed0}
-    rows = [{k: v for k, v in r.items() if k != FIGURE_KEY} for r in rows]
+    drawn, rows = take_figures(rows)  # drawn for seed0 only (run_task_drawing)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     write_episodes(rows_to_frame(rows), out / "episodes.parquet")

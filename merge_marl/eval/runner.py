@@ -158,6 +158,14 @@ def run_task(task: Task) -> dict[str, Any]:
 FIGURE_KEY = "_figure_png"
 
 
+def take_figures(rows: Sequence[dict[str, Any]]
+                 ) -> tuple[dict[tuple[str, str], str], list[dict[str, Any]]]:
+    """Split the worker-drawn episode figures off sweep rows: ``({(policy, scenario): base64
+    PNG}, the rows without FIGURE_KEY)``."""
+    drawn = {(r["policy"], r["scenario"]): r[FIGURE_KEY] for r in rows if r.get(FIGURE_KEY)}
+    return drawn, [{k: v for k, v in r.items() if k != FIGURE_KEY} for r in rows]
+
+
 def run_task_drawing(figure_seed: int, task: Task) -> dict[str, Any]:
     """:func:`run_task`; for the seed ``figure_seed``, also the episode figure
     (:func:`merge_marl.eval.plotting.episode_figure`) drawn where the episode ran, from its

@@ -521,6 +521,7 @@ class Recorder:
                                                                               self._width)
         s, v, a = (state[:, f, :n].copy() for f in range(3))
         y = np.array(self._ys)
+        col = self.agents.index("av_0") if "av_0" in self.agents else -1
         if self._lanes:  # every vehicle's lateral position (m)
             meta.setdefault("lateral", state[:, 3, :n].copy())
         if self._merged:
@@ -534,9 +535,7 @@ class Recorder:
                     x[~on] = np.nan
                 in_main &= on
             meta.setdefault("in_main", in_main)
-            col = self.agents.index("av_0") if "av_0" in self.agents else -1
             y = meta["lateral"][:, col].copy() if col >= 0 else np.full(k, np.nan)
-        col = self.agents.index("av_0") if "av_0" in self.agents else -1
         events = {
             "collision": last if bool(world.collided[0]) else -1,
             "merged": int(world.merge_step[0, col]) if col >= 0 else -1,
