@@ -144,8 +144,9 @@ merge_v3.parallel_env(scenario="S1", max_cycles=None, render_mode=None,
   scenario) every trajectory is unchanged (the hash file). Before the release closed, the
   two-lane drivers' lane changes became safe once the new follower responds and impose at most
   2 m/s^2, a driver mid-change follows both lanes' leaders, a lane-1 driver sees a ramp vehicle
-  mid-merge, and an arrival enters behind a vehicle beside the entry (two-lane trajectories
-  change; one lane's do not). Infos carry no named view any more (`infos[agent]["view"]` is
+  mid-merge, and an arrival enters behind a vehicle beside the entry, and a driver standing
+  behind a ramp vehicle that stands too gives up yielding to it after 2 s (yield patience; two-lane
+  trajectories change; one lane's do not). Infos carry no named view any more (`infos[agent]["view"]` is
   gone; `merge_marl.decode(agent, obs)` gives it): every info value is a number, which RL
   libraries that turn infos into tensors need (TorchRL); infos gain `active`; the argument
   `roster="fixed"` keeps every possible agent for the whole episode. Trajectories are

@@ -139,6 +139,7 @@ class RampIDMPolicy:
                         np.zeros((1, 1), dtype=bool))
         self._last = np.full((1, 1), -1, dtype=np.int8)
         self._since = np.zeros((1, 1), dtype=np.int64)
+        self._stood = np.zeros((1, 1), dtype=np.int64)  # merge_v3 yield patience
         self.last_decision: dict = {}
 
     def reset(self, agent: str, seed: int | None = None) -> None:
@@ -153,6 +154,7 @@ class RampIDMPolicy:
         self._last_gap[:] = np.inf
         self._last[:] = -1
         self._since[:] = 0
+        self._stood[:] = 0
         self.last_decision = {}
 
     def _as_main_road_driver(self, o: np.ndarray, u: Observed, lead: int, lag: int) -> float:
@@ -176,7 +178,8 @@ class RampIDMPolicy:
             anticipate(seen, self.params.reaction_delay, ahead)
             seen = ahead
         reactive_idm(seen, self._hw, self._omega, self._prm, True, accel,
-                     reactive, yielding, self._last, self._since, self.params.hold_steps)
+                     reactive, yielding, self._last, self._since, self._stood,
+                     self.params.hold_steps)
         return float(accel[0, 0])
 
     def _relaxed_headway(self, s: float, v: float, lead_s: float, lead_v: float,

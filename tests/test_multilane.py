@@ -375,7 +375,7 @@ def _follow(o):
     one = lambda x, dt=np.float64: np.full((1, 1), x, dtype=dt)  # noqa: E731
     accel, reactive, yielding = one(0.0), one(False, bool), one(False, bool)
     reactive_idm(o.reshape(1, 1, -1), one(1.5), one(0.5), PRM, True, accel, reactive,
-                 yielding, one(-1, np.int8), one(0, np.int64), 0)
+                 yielding, one(-1, np.int8), one(0, np.int64), one(0, np.int64), 0)
     return float(accel[0, 0])
 
 
@@ -475,3 +475,43 @@ def test_regression_a_change_out_of_the_lane_end_standoff_is_safe_once_the_follo
 
     ep = run_episode("benchmarks/scenarios/random-2lane.toml", "ne-mpc", seed)
     assert not ep.metrics["collision"]
+
+
+def test_a_yielding_driver_standing_behind_a_standing_ramp_vehicle_gives_up_after_its_patience():
+    """Two-lane soak, NE-MPC, seed 110176: the AV waited at the end of the convergence area and
+    the lane-0 driver yielding to it stood 1.4 m behind its tail, too close for the AV to cut
+    in; each waited for the other to the end of the episode. merge_v3's yield patience: after
+    YIELD_PATIENCE s standing still behind a ramp vehicle that stands still too, the driver no
+    longer yields to it and drives on (its road ahead is free); it yields again to the next
+    one (the counter restarts once it is no longer challenged)."""
+    from merge_marl.sim.human import YIELD_PATIENCE
+    from merge_marl.sim.idm import reactive_idm
+
+    one = lambda x, dt=np.float64: np.full((1, 1), x, dtype=dt)  # noqa: E731
+    o = _obs(s=88.6, v=0.0, lane=0, y=W, av_s=95.0, av_v=0.0, av_signal=1).reshape(1, 1, -1)
+    accel, reactive, yielding = one(0.0), one(False, bool), one(False, bool)
+    last, since, stood = one(-1, np.int8), one(0, np.int64), one(0, np.int64)
+    steps = round(YIELD_PATIENCE / 0.1)
+    history = []
+    for _ in range(steps + 3):
+        reactive_idm(o, one(1.5), one(0.5), PRM, True, accel, reactive, yielding, last, since,
+                     stood, 10)
+        history.append((bool(reactive[0, 0]), bool(yielding[0, 0]), float(accel[0, 0])))
+    assert all(r for r, _, _ in history)
+    assert all(y and a <= 0.0 for _, y, a in history[:steps])  # it waits its patience out
+    assert all(not y and a > 0.5 for _, y, a in history[steps:])  # then drives on
+    # the ramp vehicle rolling (above the standstill speed) keeps it patient
+    moving = o.copy()
+    moving[0, 0, MV_INDEX["av_v"]] = 0.5
+    last[:], since[:], stood[:] = -1, 0, 0
+    for _ in range(steps + 3):
+        reactive_idm(moving, one(1.5), one(0.5), PRM, True, accel, reactive, yielding, last,
+                     since, stood, 10)
+    assert yielding[0, 0] and stood[0, 0] == 0
+    # once past it (no longer challenged) the count restarts
+    stood[:] = steps
+    past = o.copy()
+    past[0, 0, MV_INDEX["s"]] = 101.0
+    reactive_idm(past, one(1.5), one(0.5), PRM, True, accel, reactive, yielding, last, since,
+                 stood, 10)
+    assert not reactive[0, 0] and stood[0, 0] == 0

@@ -77,6 +77,7 @@ class Drivers:
         self._lagged = np.zeros(shape[0], dtype=np.bool_)
         self._last = np.full(shape, -1, dtype=np.int8)
         self._since = np.zeros(shape, dtype=np.int64)
+        self._stood = np.zeros(shape, dtype=np.int64)  # merge_v3's yield patience
         self.reset()
 
     def reset(self, rows: np.ndarray | slice = slice(None)) -> None:
@@ -85,6 +86,7 @@ class Drivers:
         self.applied[rows] = 0.0
         self._last[rows] = -1
         self._since[rows] = 0
+        self._stood[rows] = 0
         self.lane_direction[rows] = 0
         self.own_y[rows] = np.nan
         self.lane_wait[rows] = 0
@@ -99,14 +101,15 @@ class Drivers:
         perceived observations ``obs`` ``(hi - lo, M, MV_OBS_DIM)`` (float64, any strides)."""
         if lo == 0 and hi is None:  # the whole batch (the policy's 1 x 1 call): no views
             arrays = (self.headway, self.omega, self.command, self.reactive, self.yielding,
-                      self._last, self._since, self.applied, self._lagged,
+                      self._last, self._since, self._stood, self.applied, self._lagged,
                       self.effective_headway, self._last_gap)
         else:
             r = slice(lo, hi)
             arrays = (self.headway[r], self.omega[r], self.command[r], self.reactive[r],
-                      self.yielding[r], self._last[r], self._since[r], self.applied[r],
-                      self._lagged[r], self.effective_headway[r], self._last_gap[r])
-        hw, om, cmd, reactive, yielding, last, since, applied, lagged, eff, gaps = arrays
+                      self.yielding[r], self._last[r], self._since[r], self._stood[r],
+                      self.applied[r], self._lagged[r], self.effective_headway[r],
+                      self._last_gap[r])
+        hw, om, cmd, reactive, yielding, last, since, stood, applied, lagged, eff, gaps = arrays
         if self._tau > 0.0:  # temporal anticipation: what it perceived, extrapolated to now
             seen = np.empty(obs.shape)
             anticipate(obs, self._tau, seen)
@@ -116,7 +119,7 @@ class Drivers:
                           self._prm[0], games.V_MIN)
             hw = eff
         reactive_idm(obs, hw, om, self._prm, self._game, cmd, reactive, yielding, last, since,
-                     self._hold)
+                     stood, self._hold)
         if obs.shape[0] * obs.shape[1] > 1 or obs[0, 0, _LEFT] > 0.5 or obs[0, 0, _RIGHT] > 0.5:
             # MOBIL, on several lanes (one driver on one lane: nowhere to go, skip the call)
             self._lane_changes(obs, hw, om, cmd, reactive, lo, hi)

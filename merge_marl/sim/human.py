@@ -64,6 +64,13 @@ MV_MODELS: tuple[str, ...] = ("v3", "v2")
 #: merge_v3: the most a yielding driver brakes for a ramp vehicle that is not yet a real
 #: conflict (m/s^2): IDM's comfortable deceleration b (Treiber & Kesting; docs/drivers.md).
 YIELD_DECEL: float = 2.0
+#: merge_v3: how long (s) a yielding driver stands still behind a ramp vehicle that stands
+#: still too before it gives up yielding to it and drives on (a standoff at the end of the
+#: convergence area, each waiting for the other: two-lane soak, NE-MPC, seed 110176; chosen:
+#: no human figure was found; SUMO ends such deadlocks by impatience growing with waiting time).
+YIELD_PATIENCE: float = 2.0
+#: A driver with a speed below this (m/s) stands still (chosen).
+STANDSTILL_SPEED: float = 0.1
 #: merge_v3: the TTC (s) below which a vehicle cutting in is a real conflict, braked for with
 #: ACC: the TET/TIT threshold of Minderhoud & Bovy 2001 (chosen: no merging-specific figure).
 CONFLICT_TTC: float = 3.0

@@ -52,8 +52,10 @@ from merge_marl.sim.human import (
     MV_MODELS,
     REACTION_DELAY,
     RESPONSE_LAG,
+    STANDSTILL_SPEED,
     START_RELAX_TIME,
     YIELD_DECEL,
+    YIELD_PATIENCE,
     check_mv_model,
     check_reaction_delay,
     check_response_lag,
@@ -223,7 +225,8 @@ assert [MV_INDEX[f] for f in ("s", "v", "leader_present", "leader_s", "leader_v"
 # disk cache would not notice a changed constant imported from another module):
 # s0, a_max, b, delta, v0, boost, min_gap, coolness, length, v_min, T_game, t_min, a_min, a_lim,
 # ease_off, ease_off_gap, ease_off_decel, v3, yield_decel, conflict_ttc, main_lane_y,
-# lane_change_speed, lane0_y (an MV whose y is below it occupies main lane 0), lane_width
+# lane_change_speed, lane0_y (an MV whose y is below it occupies main lane 0), lane_width,
+# yield patience (steps), standstill speed
 
 
 @functools.lru_cache(maxsize=64)
@@ -234,7 +237,7 @@ def param_vector(p: IDMParams) -> np.ndarray:
                      math.inf if p.ease_off_decel is None else p.ease_off_decel,
                      float(p.model == "v3"), p.yield_decel, p.conflict_ttc, road.MAIN_LANE_Y,
                      road.LANE_CHANGE_SPEED, 2.0 * road.LANE_WIDTH - 1.0e-6,
-                     road.LANE_WIDTH])
+                     road.LANE_WIDTH, round(YIELD_PATIENCE / road.TS), STANDSTILL_SPEED])
 
 
 @njit(cache=True)
@@ -315,7 +318,8 @@ def _planned_yield(s, v, av_s, av_v, av_a, x_arrive, t_arrive, hw, s0, a_max, b,
 
 
 @njit(cache=True)
-def reactive_idm(obs, headway, omega, prm, game, accel, reactive, yielding, last, since, hold):
+def reactive_idm(obs, headway, omega, prm, game, accel, reactive, yielding, last, since, stood,
+                 hold):
     """The reactive IDM of every MV: ``obs`` ``(B, M, MV_OBS_DIM)`` (any strides),
     ``headway``/``omega`` ``(B, M)``, ``prm`` from :func:`param_vector`; writes ``accel``,
     ``reactive`` and ``yielding`` ``(B, M)``. Field indices as in merge_marl.sim.observation.
@@ -323,13 +327,19 @@ def reactive_idm(obs, headway, omega, prm, game, accel, reactive, yielding, last
     Decision hysteresis: ``last`` ``(B, M)`` (int8: -1 none yet, 0 Yield, 1 Accelerate) and
     ``since`` (steps since it last changed) are the drivers' state, updated in place; a new
     Yield/Accelerate decision replaces the last one only after it was held ``hold`` steps
-    (``hold = 0``: every step decides afresh, the stateless path)."""
+    (``hold = 0``: every step decides afresh, the stateless path).
+
+    merge_v3's yield patience: ``stood`` ``(B, M)`` (int64, updated in place) counts the steps
+    a yielding driver has stood still (below ``STANDSTILL_SPEED``) behind a ramp vehicle that
+    stands still too; from ``YIELD_PATIENCE`` s on it no longer yields to it (it drives on,
+    braking only for a real conflict) until it is no longer challenged."""
     s0, a_max, b, delta, v0, boost = prm[0], prm[1], prm[2], int(prm[3]), prm[4], prm[5]
     min_gap, cool, length, v_min, T, t_min = prm[6], prm[7], prm[8], prm[9], prm[10], prm[11]
     a_min, a_lim, ease_off, ease_gap = prm[12], prm[13], prm[14] > 0.5, prm[15]
     ease_decel = prm[16]
     v3, yield_decel, conflict_ttc = prm[17] > 0.5, prm[18], prm[19]
     main_y, lc_speed, lane0_y, lane_w = prm[20], prm[21], prm[22], prm[23]
+    patience, v_stand = prm[24], prm[25]
     for i in range(obs.shape[0]):
         for k in range(obs.shape[1]):
             o = obs[i, k]
@@ -370,10 +380,14 @@ def reactive_idm(obs, headway, omega, prm, game, accel, reactive, yielding, last
             since[i, k] += 1
             yielding[i, k] = False
             if not is_reactive:
+                stood[i, k] = 0
                 accel[i, k] = min(max(a_real, a_min), a_lim)
                 continue
             av_gap = av_s - s - length
-            if game:
+            impatient = v3 and stood[i, k] >= patience
+            if impatient:  # it stood long enough for a ramp vehicle that does not go: it goes
+                yields = False
+            elif game:
                 yields = games.mv_best_response_yields(d_av, va, d_mv, vm, omega[i, k], t_lead,
                                                        T, t_min)
             else:
@@ -386,6 +400,9 @@ def reactive_idm(obs, headway, omega, prm, game, accel, reactive, yielding, last
                 last[i, k] = choice
                 since[i, k] = 0
             yielding[i, k] = yields
+            if v3 and not impatient:
+                stood[i, k] = stood[i, k] + 1 if (yields and v < v_stand and av_v < v_stand) \
+                    else 0
             if yields and v3:
                 # it is in the lane at the earliest once it has reached the conflict point and
                 # moved over at a human lane-change speed: when, and where it is then
@@ -636,7 +653,8 @@ def mv_acceleration(obs: np.ndarray, headway, omega, p: IDMParams = IDMParams(),
         flags = np.empty((2, 1, 1), dtype=np.bool_)
         reactive_idm(obs.reshape(1, 1, -1), np.full((1, 1), float(headway)),
                       np.full((1, 1), float(omega)), prm, rule == "game", out, flags[0],
-                      flags[1], np.full((1, 1), -1, np.int8), np.zeros((1, 1), np.int64), 0)
+                      flags[1], np.full((1, 1), -1, np.int8), np.zeros((1, 1), np.int64),
+                      np.zeros((1, 1), np.int64), 0)
         return float(out[0, 0]), bool(flags[0, 0, 0]), bool(flags[1, 0, 0])
     lead = obs.shape[:-1]
     view = obs.reshape((1,) * (2 - len(lead)) + lead + obs.shape[-1:]) if len(lead) <= 2 \
@@ -650,5 +668,6 @@ def mv_acceleration(obs: np.ndarray, headway, omega, p: IDMParams = IDMParams(),
     reactive = np.empty(shape2, dtype=np.bool_)
     yielding = np.empty(shape2, dtype=np.bool_)
     reactive_idm(view, hw, om, prm, rule == "game", accel, reactive, yielding,
-                  np.full(shape2, -1, np.int8), np.zeros(shape2, np.int64), 0)
+                  np.full(shape2, -1, np.int8), np.zeros(shape2, np.int64),
+                  np.zeros(shape2, np.int64), 0)
     return accel.reshape(lead), reactive.reshape(lead), yielding.reshape(lead)
