@@ -66,3 +66,72 @@ def test_bad_input():
         simulate_joint(0.0, 10.0, 0.0, -10.0, np.nan, 0.0)
     with pytest.raises(ValueError, match="leader"):
         simulate_joint(0.0, 10.0, 0.0, -10.0, 10.0, 0.0, leader_s=5.0)
+
+
+def _numpy_rollout(av_s, av_v, mv_s, mv_v, leader_s, leader_v, v_des, boost, av_hw, mv_hw,
+                   margin, mp, steps):
+    """The rollout written independently with NumPy over the four cells at once (the first
+    release's formulation): the reference of the compiled loop."""
+    from merge_marl.games import conflict_point
+    from merge_marl.planning.forward_sim import AV_A_MAX, AV_A_MIN
+    from merge_marl.sim.idm import IDMParams, idm_acceleration
+
+    L, ts = road.VEHICLE_LENGTH, road.TS
+    merge = np.array([[False, False], [True, True]])
+    accel = np.array([[False, True], [False, True]])
+    v0 = np.stack([np.where(merge, v_des + boost, v_des), np.full((2, 2), v_des),
+                   np.where(accel, mp.v0 + boost, mp.v0), np.full((2, 2), mp.v0)])
+    av_idm = IDMParams(v0=v_des, a_max=AV_A_MAX, b=2.0, s0=2.0)
+    T = np.array([av_hw, av_hw, mv_hw, mv_hw])[:, None, None]
+    no_leader = np.array([leader_s is None, False, leader_s is None, False])[:, None, None]
+    own, tgt = np.array([0, 0, 1, 1]), np.array([2, 1, 2, 0])
+    X, V = np.empty((3, 2, 2)), np.empty((3, 2, 2))
+    X[0], X[1], V[0], V[1] = av_s, mv_s, max(av_v, 0.0), max(mv_v, 0.0)
+    X[2] = leader_s if leader_s is not None else 1.0e9
+    V[2] = leader_v if leader_v is not None else 0.0
+    xs, vs = [X[:2].copy()], [V[:2].copy()]
+    point = float(conflict_point(float(av_s)))
+    for _ in range(steps):
+        v = V[own]
+        gap = np.where(no_leader, np.inf, X[tgt] - X[own] - L)
+        idm = np.concatenate([
+            idm_acceleration(v[:2], gap[:2], (v - V[tgt])[:2], T[:2], av_idm, v0=v0[:2]),
+            idm_acceleration(v[2:], gap[2:], (v - V[tgt])[2:], T[2:], mp, v0=v0[2:])])
+        d = point - X[:2]
+        t_arr = np.maximum(d[::-1] / np.maximum(V[1::-1], 0.1) + margin, 0.5)
+        law = np.maximum(2.0 * (d - V[:2] * t_arr) / (t_arr * t_arr), idm[[1, 3]])
+        virt = np.where(X[1::-1] < X[:2], np.minimum(law, 0.0), idm[[1, 3]])
+        ua = np.clip(np.where(merge, idm[0], np.minimum(idm[0], virt[0])), AV_A_MIN, AV_A_MAX)
+        um = np.clip(np.where(accel, np.minimum(idm[2], mp.a_max), np.minimum(idm[2], virt[1])),
+                     road.A_MIN, road.A_MAX)
+        X = X + V * ts
+        V = V.copy()
+        V[0] = np.maximum(V[0] + ua * ts, 0.0)
+        V[1] = np.maximum(V[1] + um * ts, 0.0)
+        xs.append(X[:2].copy())
+        vs.append(V[:2].copy())
+    return np.moveaxis(np.array(xs), 0, -1), np.moveaxis(np.array(vs), 0, -1)
+
+
+def test_compiled_rollout_equals_a_numpy_rollout_to_the_bit():
+    """The compiled loop (one home of the four cells' dynamics) against the same equations
+    written with NumPy arrays over the cells, on random states, leaders and MV parameters."""
+    from merge_marl.sim.idm import IDMParams
+
+    rng = np.random.default_rng(2026)
+    for _ in range(300):
+        av_s, mv_s = rng.uniform(-120, 90), rng.uniform(-140, 90)
+        leader = (mv_s + rng.uniform(3, 60), rng.uniform(0, 15)) if rng.random() < 0.6 \
+            else (None, None)
+        mp = IDMParams(v0=rng.uniform(8, 15), s0=rng.uniform(1, 3))
+        kw = dict(v_des=rng.uniform(8, 14), boost=rng.uniform(0, 4), av_hw=rng.uniform(0.5, 2),
+                  mv_hw=rng.uniform(0.5, 3), margin=rng.uniform(0.5, 2))
+        av_v, mv_v = rng.uniform(-1, 16), rng.uniform(0, 16)
+        r = simulate_joint(av_s, av_v, 0.0, mv_s, mv_v, 0.0, *leader, v_des=kw["v_des"],
+                           boost=kw["boost"], av_headway=kw["av_hw"], mv_params=mp,
+                           mv_headway=kw["mv_hw"], yield_margin=kw["margin"])
+        S, Vt = _numpy_rollout(av_s, av_v, mv_s, mv_v, *leader, *kw.values(), mp, 30)
+        np.testing.assert_array_equal(r.av_s, S[0])
+        np.testing.assert_array_equal(r.mv_s, S[1])
+        np.testing.assert_array_equal(r.av_v, Vt[0])
+        np.testing.assert_array_equal(r.mv_v, Vt[1])

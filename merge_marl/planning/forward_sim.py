@@ -2,8 +2,9 @@
 
 docs/spec.md section 8, "Shared pieces" (forward simulation). Cells in the order of
 :mod:`merge_marl.games` (rows AV {0: Yield, 1: Merge}, columns MV {0: Yield, 1: Accelerate}); the
-four cells are simulated together, as arrays of shape ``(..., 2, 2)`` (NumPy broadcasting, one
-Python loop over time only), with the simulator's forward Euler at ``Ts = 0.1`` s.
+four cells are simulated together (one compiled loop over time and cells,
+:func:`_rollout`; its results are the cell arrays of shape ``(..., 2, 2)``), with the
+simulator's forward Euler at ``Ts = 0.1`` s.
 
 Behaviours (the IDM formula of :mod:`merge_marl.sim.idm`, gaps measured in the projected
 longitudinal coordinate, ``L = 5`` m centre to centre), evaluated by the one IDM,
@@ -42,10 +43,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from merge_marl.games import conflict_point
 from merge_marl.sim import road
-from merge_marl.sim.idm import IDMParams, idm_acceleration
+from merge_marl.sim.idm import IDMParams, _idm, param_vector
 
 #: The MV's nominal IDM (NE-MPC scores MVs with it, not with their true style).
 NOMINAL_MV = IDMParams()
@@ -148,58 +150,84 @@ def simulate_joint(av_s: float, av_v: float, av_a: float, mv_s: float, mv_v: flo
         raise ValueError("give both leader_s and leader_v, or neither")
     if not isinstance(steps, int) or steps < 2:
         raise ValueError(f"steps must be an integer >= 2, got {steps!r}")
-    ts, L = road.TS, road.VEHICLE_LENGTH
     mp = mv_params
-    # The four IDM evaluations of a step, stacked on axis 0 so one formula serves them all:
-    # 0 AV -> leader, 1 AV -> MV (virtual), 2 MV -> leader, 3 MV -> AV (virtual).
-    # Row 1 of the cell axis = AV Merge, column 1 = MV Accelerate.
-    merge = np.array([[False, False], [True, True]])
-    accel = np.array([[False, True], [False, True]])
-    v0 = np.stack([np.where(merge, v_des + boost, v_des), np.full((2, 2), v_des),
-                   np.where(accel, mp.v0 + boost, mp.v0), np.full((2, 2), mp.v0)])
-    av_idm = IDMParams(v0=v_des, a_max=AV_A_MAX, b=2.0, s0=2.0)  # v0 per cell below
-    T = np.array([av_headway, av_headway, mv_headway, mv_headway])[:, None, None]
-    # no leader: free-road IDM (gap = inf) for the two leader rows
-    no_leader = np.array([leader_s is None, False, leader_s is None, False])[:, None, None]
-    own = np.array([0, 0, 1, 1])
-    tgt = np.array([2, 1, 2, 0])
-    # state (3, 2, 2): AV, MV, leader (far away and as fast as the follower when absent)
-    X = np.empty((3, 2, 2))
-    V = np.empty((3, 2, 2))
-    X[0], X[1], V[0], V[1] = av_s, mv_s, max(av_v, 0.0), max(mv_v, 0.0)
-    X[2] = leader_s if leader_s is not None else 1.0e9
-    V[2] = leader_v if leader_v is not None else 0.0
+    av_idm = IDMParams(v0=v_des, a_max=AV_A_MAX, b=2.0, s0=2.0)  # v0 per cell in _rollout
     traj_x = np.empty((steps + 1, 2, 2, 2))
     traj_v = np.empty((steps + 1, 2, 2, 2))
-    traj_x[0], traj_v[0] = X[:2], V[:2]
-    point = float(conflict_point(float(av_s)))
-    for k in range(steps):
-        v = V[own]
-        gap = np.where(no_leader, np.inf, X[tgt] - X[own] - L)
-        dv = v - V[tgt]
-        idm = np.concatenate([  # the one IDM (merge_marl.sim.idm), AV rows then MV rows
-            idm_acceleration(v[:2], gap[:2], dv[:2], T[:2], av_idm, v0=v0[:2]),
-            idm_acceleration(v[2:], gap[2:], dv[2:], T[2:], mp, v0=v0[2:])])
-        # a yielding vehicle with its opponent still behind: arrive yield_margin s after it
-        d = point - X[:2]
-        t_arr = np.maximum(d[::-1] / np.maximum(V[1::-1], 0.1) + yield_margin, 0.5)
-        behind = X[1::-1] < X[:2]
-        law = np.maximum(2.0 * (d - V[:2] * t_arr) / (t_arr * t_arr), idm[[1, 3]])
-        virt = np.where(behind, np.minimum(law, 0.0), idm[[1, 3]])
-        ua = np.clip(np.where(merge, idm[0], np.minimum(idm[0], virt[0])), AV_A_MIN, AV_A_MAX)
-        um = np.clip(np.where(accel, np.minimum(idm[2], mp.a_max), np.minimum(idm[2], virt[1])),
-                     road.A_MIN, road.A_MAX)
-        X = X + V * ts
-        V = V.copy()
-        V[0] = np.maximum(V[0] + ua * ts, 0.0)
-        V[1] = np.maximum(V[1] + um * ts, 0.0)
-        traj_x[k + 1], traj_v[k + 1] = X[:2], V[:2]
+    has_leader = leader_s is not None
+    _rollout(float(av_s), max(float(av_v), 0.0), float(mv_s), max(float(mv_v), 0.0),
+             float(leader_s) if has_leader else 1.0e9, float(leader_v) if has_leader else 0.0,
+             has_leader, float(v_des), float(boost), float(av_headway), float(mv_headway),
+             float(yield_margin), float(mp.v0), float(conflict_point(float(av_s))),
+             param_vector(av_idm), param_vector(mp), _BOUNDS, traj_x, traj_v)
     S = np.moveaxis(traj_x, 0, -1)       # (2 vehicles, 2, 2, steps + 1)
     Vt = np.moveaxis(traj_v, 0, -1)
     A = np.empty_like(Vt)
     A[0, ..., 0], A[1, ..., 0] = av_a, mv_a
-    A[..., 1:] = np.diff(Vt, axis=-1) / ts
+    A[..., 1:] = np.diff(Vt, axis=-1) / road.TS
     return _score(S[0], Vt[0], A[0], S[1], Vt[1], A[1], v_des, mp.v0, weights)
+
+
+#: The rollout's constants (they travel as an argument: Numba's disk cache would not notice a
+#: changed constant): the acceleration bounds (m/s^2) of the AV (the MPC's) and the MV (the
+#: road's), the step (s), the vehicle length (m).
+_BOUNDS = np.array([AV_A_MIN, AV_A_MAX, road.A_MIN, road.A_MAX, road.TS, road.VEHICLE_LENGTH])
+
+
+@njit(cache=True)
+def _rollout(av_s, av_v, mv_s, mv_v, leader_s, leader_v, has_leader, v_des, boost, av_hw,
+             mv_hw, yield_margin, mv_v0, point, av_prm, mv_prm, bounds, traj_x, traj_v):
+    """The four cells' forward Euler (module docstring) into ``traj_x``/``traj_v`` ``(steps +
+    1, 2 vehicles (AV, MV), 2 AV actions, 2 MV actions)`` (m, m/s). Per step and cell, the four
+    evaluations of the one IDM (:func:`merge_marl.sim.idm._idm`; ``av_prm``/``mv_prm`` from
+    :func:`merge_marl.sim.idm.param_vector`): AV -> leader (v0 raised by ``boost`` when it
+    merges), AV -> MV (virtual), MV -> leader (raised when it accelerates), MV -> AV (virtual);
+    a yielding vehicle with its opponent still behind follows the arrival law instead. The
+    leader (``has_leader`` false: none, free road) moves at constant speed."""
+    ts, length = bounds[4], bounds[5]
+    a_s0, a_amax, a_b, a_delta, a_min_gap = av_prm[0], av_prm[1], av_prm[2], int(av_prm[3]), \
+        av_prm[6]
+    m_s0, m_amax, m_b, m_delta, m_min_gap = mv_prm[0], mv_prm[1], mv_prm[2], int(mv_prm[3]), \
+        mv_prm[6]
+    for i in range(2):  # AV: 0 Yield, 1 Merge
+        for j in range(2):  # MV: 0 Yield, 1 Accelerate
+            xa, xm, xl, va, vm = av_s, mv_s, leader_s, av_v, mv_v
+            traj_x[0, 0, i, j], traj_x[0, 1, i, j] = xa, xm
+            traj_v[0, 0, i, j], traj_v[0, 1, i, j] = va, vm
+            v0_av = v_des + boost if i == 1 else v_des
+            v0_mv = mv_v0 + boost if j == 1 else mv_v0
+            for k in range(traj_x.shape[0] - 1):
+                if has_leader:
+                    i0 = _idm(va, xl - xa - length, va - leader_v, True, av_hw, a_s0, a_amax,
+                              a_b, a_delta, v0_av, a_min_gap)
+                    i2 = _idm(vm, xl - xm - length, vm - leader_v, True, mv_hw, m_s0, m_amax,
+                              m_b, m_delta, v0_mv, m_min_gap)
+                else:
+                    i0 = _idm(va, 1.0, 0.0, False, av_hw, a_s0, a_amax, a_b, a_delta, v0_av,
+                              a_min_gap)
+                    i2 = _idm(vm, 1.0, 0.0, False, mv_hw, m_s0, m_amax, m_b, m_delta, v0_mv,
+                              m_min_gap)
+                i1 = _idm(va, xm - xa - length, va - vm, True, av_hw, a_s0, a_amax, a_b,
+                          a_delta, v_des, a_min_gap)
+                i3 = _idm(vm, xa - xm - length, vm - va, True, mv_hw, m_s0, m_amax, m_b,
+                          m_delta, mv_v0, m_min_gap)
+                # a yielding vehicle with its opponent still behind: arrive yield_margin s after
+                d_av, d_mv = point - xa, point - xm
+                t_av = max(d_mv / max(vm, 0.1) + yield_margin, 0.5)
+                t_mv = max(d_av / max(va, 0.1) + yield_margin, 0.5)
+                virt_av = min(max(2.0 * (d_av - va * t_av) / (t_av * t_av), i1), 0.0) \
+                    if xm < xa else i1
+                virt_mv = min(max(2.0 * (d_mv - vm * t_mv) / (t_mv * t_mv), i3), 0.0) \
+                    if xa < xm else i3
+                ua = i0 if i == 1 else min(i0, virt_av)
+                ua = min(max(ua, bounds[0]), bounds[1])
+                um = min(i2, m_amax) if j == 1 else min(i2, virt_mv)
+                um = min(max(um, bounds[2]), bounds[3])
+                xa, xm, xl = xa + va * ts, xm + vm * ts, xl + leader_v * ts
+                va = max(va + ua * ts, 0.0)
+                vm = max(vm + um * ts, 0.0)
+                traj_x[k + 1, 0, i, j], traj_x[k + 1, 1, i, j] = xa, xm
+                traj_v[k + 1, 0, i, j], traj_v[k + 1, 1, i, j] = va, vm
 
 
 def _score(S_av, V_av, A_av, S_mv, V_mv, A_mv, v_des, v_des_mv, w: CostWeights) -> JointRollout:
