@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 import game_oracles as oracles
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
+from numba import njit
 from scipy.integrate import solve_ivp
-from scipy.special import expit
 
 from merge_marl import games
 
@@ -101,17 +103,59 @@ def generic(U: np.ndarray, V: np.ndarray) -> bool:
     return bool(np.all(U[0] != U[1]) and np.all(V[:, 0] != V[:, 1]))
 
 
-def logodds_orbit(U, V, p0, q0, t_end):
-    def rhs(_t, z):
-        p, q = expit(z[0]), expit(z[1])
-        # written out independently of oracles.payoff_advantages
-        e_av1, e_av2 = q * U[0, 0] + (1 - q) * U[0, 1], q * U[1, 0] + (1 - q) * U[1, 1]
-        e_mv1, e_mv2 = p * V[0, 0] + (1 - p) * V[1, 0], p * V[0, 1] + (1 - p) * V[1, 1]
-        return [e_av1 - e_av2, e_mv1 - e_mv2]
+def _logodds_rhs(U, V, z):
+    """The replicator dynamics in log-odds ``z = (logit p, logit q)``: dz/dt = the payoff
+    advantages (written out independently of oracles.payoff_advantages)."""
+    p, q = 1.0 / (1.0 + math.exp(-z[0])), 1.0 / (1.0 + math.exp(-z[1]))
+    e_av1, e_av2 = q * U[0, 0] + (1 - q) * U[0, 1], q * U[1, 0] + (1 - q) * U[1, 1]
+    e_mv1, e_mv2 = p * V[0, 0] + (1 - p) * V[1, 0], p * V[0, 1] + (1 - p) * V[1, 1]
+    return np.array([e_av1 - e_av2, e_mv1 - e_mv2])
 
-    z0 = [np.log(p0 / (1 - p0)), np.log(q0 / (1 - q0))]
-    ts = np.linspace(t_end / 2, t_end, 200)
-    return solve_ivp(rhs, (0, t_end), z0, t_eval=ts, rtol=1e-5, atol=1e-7).y
+
+_rhs_compiled = njit(cache=True)(_logodds_rhs)
+
+
+@njit(cache=True)
+def _rk4_orbit(U, V, z0, t_end, dt, n_out):
+    """Classical RK4 with step ``dt`` from ``z0``; the states at ``n_out`` equally spaced
+    steps over ``[t_end / 2, t_end]`` (columns), as solve_ivp's ``t_eval`` would give."""
+    out = np.empty((2, n_out))
+    steps = round(t_end / dt)
+    first = steps // 2
+    z = z0.copy()
+    k_out = 0
+    for k in range(steps + 1):
+        if k_out < n_out and k == first + (k_out * (steps - first)) // (n_out - 1):
+            out[:, k_out] = z
+            k_out += 1
+        if k == steps:
+            break
+        a = _rhs_compiled(U, V, z)
+        b = _rhs_compiled(U, V, z + 0.5 * dt * a)
+        c = _rhs_compiled(U, V, z + 0.5 * dt * b)
+        d = _rhs_compiled(U, V, z + dt * c)
+        z = z + dt / 6.0 * (a + 2.0 * b + 2.0 * c + d)
+    return out
+
+
+def logodds_orbit(U, V, p0, q0, t_end, n_out=201):
+    """The orbit in log-odds from ``(p0, q0)``, sampled over ``[t_end / 2, t_end]``: compiled
+    fixed-step RK4 (dt = 0.015 s: 10 steps between samples; checked against SciPy's adaptive
+    solve_ivp below)."""
+    z0 = np.array([np.log(p0 / (1 - p0)), np.log(q0 / (1 - q0))])
+    return _rk4_orbit(np.asarray(U, float), np.asarray(V, float), z0, float(t_end), 0.015,
+                      n_out)
+
+
+def test_compiled_orbit_agrees_with_scipys_adaptive_integrator():
+    rng = np.random.default_rng(7)
+    for _ in range(4):
+        U, V = rng.uniform(-5, 5, (2, 2)), rng.uniform(-5, 5, (2, 2))
+        z0 = [np.log(0.3137 / 0.6863), np.log(0.6421 / 0.3579)]
+        ref = solve_ivp(lambda _t, z, U=U, V=V: _logodds_rhs(U, V, z), (0, 60.0), z0,
+                        t_eval=np.linspace(30.0, 60.0, 201), rtol=1e-9, atol=1e-11).y
+        np.testing.assert_allclose(logodds_orbit(U, V, 0.3137, 0.6421, 60.0), ref,
+                                   rtol=1e-5, atol=1e-5)
 
 
 @settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow,
