@@ -57,3 +57,27 @@ def test_torchrl_wrapper_checks_specs_and_rolls_out(scenario):
     assert ever.any()
     if scenario.startswith("inflow"):  # vehicles arrive later: their slots start inactive
         assert not first.all() and (ever & ~first.bool()).any()
+
+
+def test_the_mappo_example_trains_and_evaluates_at_a_tiny_budget(tmp_path):
+    """benchmarks/train_mappo_torchrl.py (docs/rl.md's training run) end to end at two
+    iterations of 200 steps: a curve point per iteration, the network moved by the updates,
+    the evaluation of the trained and the untrained network on the same seed, the figure."""
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "benchmarks" / "train_mappo_torchrl.py"
+    spec = importlib.util.spec_from_file_location("train_mappo_torchrl", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    result = module.main(["--iterations", "2", "--frames-per-batch", "200", "--minibatch",
+                          "100", "--duration-s", "20", "--eval-seeds", "21450",
+                          "--out", str(tmp_path)])
+    assert len(result["curve"]) == 2
+    ev = result["eval"]
+    assert ev["trained"]["seeds"] == ev["untrained"]["seeds"] == [21450]
+    assert ev["trained"]["returns"] != ev["untrained"]["returns"]  # the updates moved it
+    saved = json.loads((tmp_path / "result.json").read_text())
+    assert saved["versions"]["torchrl"] and saved["args"]["train_seed"] == 910000
+    assert (tmp_path / "curve.png").stat().st_size > 0

@@ -1,0 +1,223 @@
+"""Train parameter-shared AVs with MAPPO (TorchRL) on an inflow preset; evaluate on fresh seeds.
+
+Every AV of the scenario is an agent of one TorchRL group (``av``) through
+``PettingZooWrapper(use_mask=True)`` on the fixed roster (``roster="fixed"``); the MVs and the
+human ramp drivers are the built-in ones. One actor network serves every AV (each acts on its
+own observation, ``share_params=True``); the critic is centralised (MAPPO: it sees every AV's
+observation). The reward is the env's default per-agent reward (docs/spec.md, "Rewards"); an
+absent AV's observation is zeros and its reward 0.
+
+Run from the repo root with the ``marl`` extra (``pip install -e ".[marl]"``)::
+
+    .venv/bin/python benchmarks/train_mappo_torchrl.py                 # the docs/rl.md run
+    .venv/bin/python benchmarks/train_mappo_torchrl.py --iterations 2 --frames-per-batch 200 \
+        --eval-seeds 21450 --out /tmp/mappo                            # a smoke run
+
+Training episodes come from ``--train-seed``'s generator (the env's reset with that seed, the
+next episodes continuing its stream); the evaluation resets each fresh seed of
+``--eval-seeds`` (a registered range of docs/seeds.md) and runs the deterministic policy (the
+mean action) and, on the same seeds, the untrained network it started from. Written to
+``--out``: ``curve.json`` (mean episode return of the AVs per iteration), ``eval.json``, the
+library versions and the arguments, and ``curve.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import merge_marl
+
+GROUP = "av"
+
+
+def make_env(scenario: str, duration_s: float, seed: int):
+    """The TorchRL env: the fixed roster's AVs as one group, observations scaled by 1/50
+    (positions and speeds to order one)."""
+    from torchrl.envs import ObservationNorm, RewardSum, TransformedEnv
+    from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="PettingZoo in TorchRL is tested")
+        base = PettingZooWrapper(
+            env=merge_marl.parallel_env(scenario, roster="fixed", duration_s=duration_s,
+                                        controlled=(GROUP,)),
+            use_mask=True, seed=seed)
+    return TransformedEnv(base, ObservationNorm(loc=0.0, scale=1.0 / 50.0,
+                                                in_keys=[(GROUP, "observation")],
+                                                standard_normal=False)).append_transform(
+        RewardSum(in_keys=[(GROUP, "reward")], out_keys=[(GROUP, "episode_reward")]))
+
+
+def make_modules(env, hidden: int):
+    """The shared actor (TanhNormal inside the action box) and the centralised critic."""
+    import torch
+    from tensordict.nn import NormalParamExtractor, TensorDictModule
+    from torchrl.modules import MultiAgentMLP, ProbabilisticActor, TanhNormal
+
+    n_agents = len(env.group_map[GROUP])
+    n_obs = env.observation_spec[GROUP, "observation"].shape[-1]
+    act_spec = env.full_action_spec[GROUP, "action"]
+    n_act = act_spec.shape[-1]
+    actor_net = torch.nn.Sequential(
+        MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=2 * n_act, n_agents=n_agents,
+                      centralised=False, share_params=True, depth=2, num_cells=hidden,
+                      activation_class=torch.nn.Tanh),
+        NormalParamExtractor())
+    actor = ProbabilisticActor(
+        module=TensorDictModule(actor_net, in_keys=[(GROUP, "observation")],
+                                out_keys=[(GROUP, "loc"), (GROUP, "scale")]),
+        spec=act_spec, in_keys=[(GROUP, "loc"), (GROUP, "scale")],
+        out_keys=[(GROUP, "action")], distribution_class=TanhNormal,
+        distribution_kwargs={"low": act_spec.space.low[0], "high": act_spec.space.high[0]},
+        return_log_prob=True, log_prob_key=(GROUP, "sample_log_prob"))
+    critic = TensorDictModule(
+        MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=1, n_agents=n_agents,
+                      centralised=True, share_params=True, depth=2, num_cells=hidden,
+                      activation_class=torch.nn.Tanh),
+        in_keys=[(GROUP, "observation")], out_keys=[(GROUP, "state_value")])
+    return actor, critic
+
+
+def evaluate(actor, scenario: str, duration_s: float, seeds: list[int]) -> dict:
+    """Deterministic rollouts (the mean action) on ``seeds``: per episode the AVs' mean return
+    (over the AVs that were on the road), whether anything collided, the share of those AVs
+    that merged."""
+    import torch
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    returns, collisions, merged = [], [], []
+    for seed in seeds:
+        env = make_env(scenario, duration_s, seed)
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            td = env.rollout(100_000, policy=actor, break_when_any_done=True)
+        info = td["next", GROUP, "info"]
+        on = info["active"].bool().any(0).squeeze(-1) if info["active"].ndim > 2 \
+            else info["active"].bool().any(0)
+        ret = td["next", GROUP, "reward"].sum(0).reshape(-1)
+        returns.append(float(ret[on].mean()) if on.any() else 0.0)
+        collisions.append(bool(info["collision"].bool().any()))
+        ever_merged = info["merged"].bool().any(0).reshape(-1)
+        merged.append(float(ever_merged[on].float().mean()) if on.any() else 1.0)
+    return {"seeds": seeds, "mean_return": float(np.mean(returns)), "returns": returns,
+            "collision_episodes": int(sum(collisions)), "merged_share": float(np.mean(merged))}
+
+
+def train(args: argparse.Namespace) -> dict:
+    import tensordict
+    import torch
+    import torchrl
+    from torchrl.collectors import Collector
+    from torchrl.data.replay_buffers import ReplayBuffer
+    from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
+    from torchrl.data.replay_buffers.storages import LazyTensorStorage
+    from torchrl.objectives import ClipPPOLoss, ValueEstimators
+
+    torch.manual_seed(args.train_seed)
+    torch.set_num_threads(1)
+    env = make_env(args.scenario, args.duration_s, args.train_seed)
+    actor, critic = make_modules(env, args.hidden)
+    initial = {k: v.clone() for k, v in actor.state_dict().items()}
+    collector = Collector(env, actor, frames_per_batch=args.frames_per_batch,
+                                  total_frames=args.frames_per_batch * args.iterations,
+                                  device="cpu")
+    buffer = ReplayBuffer(storage=LazyTensorStorage(args.frames_per_batch),
+                          sampler=SamplerWithoutReplacement(), batch_size=args.minibatch)
+    loss = ClipPPOLoss(actor_network=actor, critic_network=critic, clip_epsilon=0.2,
+                       entropy_coeff=1e-3, normalize_advantage=False)
+    loss.set_keys(reward=(GROUP, "reward"), action=(GROUP, "action"),
+                  sample_log_prob=(GROUP, "sample_log_prob"), value=(GROUP, "state_value"),
+                  done=(GROUP, "done"), terminated=(GROUP, "terminated"))
+    loss.make_value_estimator(ValueEstimators.GAE, gamma=0.99, lmbda=0.95)
+    optim = torch.optim.Adam(loss.parameters(), args.lr)
+    curve, t0 = [], time.perf_counter()
+    for it, batch in enumerate(collector):
+        # the group's done flags, shaped like its reward, for GAE
+        batch.set(("next", GROUP, "done"), batch.get(("next", "done")).unsqueeze(-1)
+                  .expand(batch.get(("next", GROUP, "reward")).shape))
+        batch.set(("next", GROUP, "terminated"), batch.get(("next", "terminated"))
+                  .unsqueeze(-1).expand(batch.get(("next", GROUP, "reward")).shape))
+        with torch.no_grad():
+            loss.value_estimator(batch, params=loss.critic_network_params,
+                                 target_params=loss.target_critic_network_params)
+        buffer.extend(batch.reshape(-1))
+        for _ in range(args.epochs):
+            for _ in range(args.frames_per_batch // args.minibatch):
+                parts = loss(buffer.sample())
+                total = parts["loss_objective"] + parts["loss_critic"] + parts["loss_entropy"]
+                total.backward()
+                torch.nn.utils.clip_grad_norm_(loss.parameters(), 1.0)
+                optim.step()
+                optim.zero_grad()
+        done = batch.get(("next", "done")).squeeze(-1)
+        ep = batch.get(("next", GROUP, "episode_reward"))[done]
+        curve.append(float(ep.mean()) if ep.numel() else float("nan"))
+        print(f"iteration {it + 1}/{args.iterations}: mean episode return {curve[-1]:.2f} "
+              f"({time.perf_counter() - t0:.0f} s)", flush=True)
+    collector.shutdown()
+    trained = evaluate(actor, args.scenario, args.duration_s, args.eval_seeds)
+    actor.load_state_dict(initial)
+    untrained = evaluate(actor, args.scenario, args.duration_s, args.eval_seeds)
+    return {"args": {k: v for k, v in vars(args).items() if k != "out"},
+            "versions": {"torch": torch.__version__, "torchrl": torchrl.__version__,
+                         "tensordict": tensordict.__version__,
+                         "merge_marl": merge_marl.__version__, "python": platform.python_version()},
+            "curve": curve, "train_seconds": time.perf_counter() - t0,
+            "eval": {"trained": trained, "untrained": untrained}}
+
+
+def plot(result: dict, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    frames = result["args"]["frames_per_batch"] * np.arange(1, len(result["curve"]) + 1)
+    ax.plot(frames, result["curve"], marker=".")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("mean AV episode return")
+    ax.set_title(f"MAPPO, shared AVs, {result['args']['scenario']}")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenario", default="inflow-100")
+    ap.add_argument("--duration-s", type=float, default=60.0)
+    ap.add_argument("--iterations", type=int, default=40)
+    ap.add_argument("--frames-per-batch", type=int, default=1200)
+    ap.add_argument("--minibatch", type=int, default=200)
+    ap.add_argument("--epochs", type=int, default=4)
+    ap.add_argument("--hidden", type=int, default=64)
+    ap.add_argument("--lr", type=float, default=3e-4)
+    ap.add_argument("--train-seed", type=int, default=910000)
+    ap.add_argument("--eval-seeds", type=int, nargs="+", default=list(range(21450, 21470)))
+    ap.add_argument("--out", type=Path, default=Path("results/mappo"))
+    args = ap.parse_args(argv)
+    if args.frames_per_batch % args.minibatch:
+        ap.error("--frames-per-batch must be a multiple of --minibatch")
+    result = train(args)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "result.json").write_text(json.dumps(result, indent=1))
+    plot(result, args.out / "curve.png")
+    ev = result["eval"]
+    print(f"fresh seeds {args.eval_seeds[0]}-{args.eval_seeds[-1]}: trained mean return "
+          f"{ev['trained']['mean_return']:.2f} (untrained {ev['untrained']['mean_return']:.2f}),"
+          f" AVs merged {ev['trained']['merged_share']:.0%} "
+          f"(untrained {ev['untrained']['merged_share']:.0%}), collision episodes "
+          f"{ev['trained']['collision_episodes']} (untrained "
+          f"{ev['untrained']['collision_episodes']})")
+    return result
+
+
+if __name__ == "__main__":
+    main()
