@@ -46,7 +46,7 @@ def test_absent_vehicles_are_inactive_and_the_trajectory_is_the_dynamic_rosters(
     assert fixed.agents == roster
     absent = [a for a in roster if not infos[a]["active"]]
     assert absent and all(not obs[a].any() for a in absent)
-    seen_exit = False
+    seen_exit, arrived = False, set()
     while fixed.agents:
         assert fixed.agents == roster  # nobody leaves before the end
         actions = _hold(fixed)
@@ -59,6 +59,9 @@ def test_absent_vehicles_are_inactive_and_the_trajectory_is_the_dynamic_rosters(
             if not infos[a]["active"]:
                 assert rewards[a] == 0.0 or infos[a]["exited"]
                 assert infos[a]["exited"] or not obs[a].any()
+            arrived.update(a for a in roster if infos[a]["active"])
+            if a not in arrived and not a.startswith("mv_"):  # a ramp vehicle yet to come
+                assert not infos[a]["merged"] and not infos[a]["forced_stop"], a
             seen_exit |= bool(infos[a]["exited"])
         assert not any(terms.values()) or not fixed.agents  # only the episode's end
         np.testing.assert_array_equal(fixed.world.s, dynamic.world.s)

@@ -540,9 +540,9 @@ class MergeParallelEnv(ParallelEnv):
         out = {a: {**base, "active": on[slot[a]], "clipped": clipped[a]} for a in obs}
         for a, info in out.items():
             i = slot[a]
-            if ramp[i]:
-                info["merged"] = merged[i]
-                info["forced_stop"] = forced[i]
+            if ramp[i]:  # the fixed roster's vehicle that has not arrived: not merged yet
+                info["merged"] = merged[i] and (seen is None or seen[i])
+                info["forced_stop"] = forced[i] and (seen is None or seen[i])
         for a in exited:
             if a in out:
                 out[a]["exited"] = True
