@@ -17,8 +17,9 @@ Training episodes come from ``--train-seed``'s generator (the env's reset with t
 next episodes continuing its stream); the evaluation resets each fresh seed of
 ``--eval-seeds`` (a registered range of docs/seeds.md) and runs the deterministic policy (the
 mean action) and, on the same seeds, the untrained network it started from. Written to
-``--out``: ``curve.json`` (mean episode return of the AVs per iteration), ``eval.json``, the
-library versions and the arguments, and ``curve.png``.
+``--out``: ``result.json`` (the arguments, the library versions, the mean episode return of
+the AV slots per iteration and the evaluation), ``actor.pt`` (the trained actor's weights) and
+``curve.png``.
 """
 
 from __future__ import annotations
@@ -161,6 +162,9 @@ def train(args: argparse.Namespace) -> dict:
         print(f"iteration {it + 1}/{args.iterations}: mean episode return {curve[-1]:.2f} "
               f"({time.perf_counter() - t0:.0f} s)", flush=True)
     collector.shutdown()
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        torch.save(actor.state_dict(), args.out / "actor.pt")
     trained = evaluate(actor, args.scenario, args.duration_s, args.eval_seeds)
     actor.load_state_dict(initial)
     untrained = evaluate(actor, args.scenario, args.duration_s, args.eval_seeds)
@@ -193,7 +197,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="inflow-100")
     ap.add_argument("--duration-s", type=float, default=60.0)
-    ap.add_argument("--iterations", type=int, default=40)
+    ap.add_argument("--iterations", type=int, default=60)
     ap.add_argument("--frames-per-batch", type=int, default=1200)
     ap.add_argument("--minibatch", type=int, default=200)
     ap.add_argument("--epochs", type=int, default=4)
@@ -206,7 +210,6 @@ def main(argv: list[str] | None = None) -> dict:
     if args.frames_per_batch % args.minibatch:
         ap.error("--frames-per-batch must be a multiple of --minibatch")
     result = train(args)
-    args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "result.json").write_text(json.dumps(result, indent=1))
     plot(result, args.out / "curve.png")
     ev = result["eval"]
