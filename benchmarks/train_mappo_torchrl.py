@@ -56,7 +56,22 @@ def make_env(scenario: str, duration_s: float, seed: int):
         RewardSum(in_keys=[(GROUP, "reward")], out_keys=[(GROUP, "episode_reward")]))
 
 
-def make_modules(env, hidden: int):
+def _offset_module(offset):
+    """A fixed offset added to the network's output (not trained)."""
+    import torch
+
+    class Offset(torch.nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.register_buffer("offset", torch.as_tensor(offset, dtype=torch.float32))
+
+        def forward(self, x):
+            return x + self.offset
+
+    return Offset()
+
+
+def make_modules(env, hidden: int, hold_speed_start: bool = False):
     """The shared actor (TanhNormal inside the action box) and the centralised critic."""
     import torch
     from tensordict.nn import NormalParamExtractor, TensorDictModule
@@ -66,11 +81,14 @@ def make_modules(env, hidden: int):
     n_obs = env.observation_spec[GROUP, "observation"].shape[-1]
     act_spec = env.full_action_spec[GROUP, "action"]
     n_act = act_spec.shape[-1]
-    actor_net = torch.nn.Sequential(
-        MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=2 * n_act, n_agents=n_agents,
-                      centralised=False, share_params=True, depth=2, num_cells=hidden,
-                      activation_class=torch.nn.Tanh),
-        NormalParamExtractor())
+    layers = [MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=2 * n_act,
+                            n_agents=n_agents, centralised=False, share_params=True, depth=2,
+                            num_cells=hidden, activation_class=torch.nn.Tanh)]
+    if hold_speed_start:  # the squashed mean starts at acceleration 0, lateral speed 0
+        low, high = act_spec.space.low[0], act_spec.space.high[0]
+        centre = torch.atanh((2.0 * (0.0 - low) / (high - low) - 1.0).float())
+        layers.append(_offset_module(torch.cat([centre, torch.zeros(n_act)])))
+    actor_net = torch.nn.Sequential(*layers, NormalParamExtractor())
     actor = ProbabilisticActor(
         module=TensorDictModule(actor_net, in_keys=[(GROUP, "observation")],
                                 out_keys=[(GROUP, "loc"), (GROUP, "scale")]),
@@ -123,7 +141,7 @@ def train(args: argparse.Namespace) -> dict:
     torch.manual_seed(args.train_seed)
     torch.set_num_threads(1)
     env = make_env(args.scenario, args.duration_s, args.train_seed)
-    actor, critic = make_modules(env, args.hidden)
+    actor, critic = make_modules(env, args.hidden, args.hold_speed_start)
     initial = {k: v.clone() for k, v in actor.state_dict().items()}
     collector = Collector(env, actor, frames_per_batch=args.frames_per_batch,
                                   total_frames=args.frames_per_batch * args.iterations,
@@ -203,6 +221,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--epochs", type=int, default=4)
     ap.add_argument("--hidden", type=int, default=64)
     ap.add_argument("--lr", type=float, default=3e-4)
+    ap.add_argument("--hold-speed-start", action="store_true",
+                    help="offset the actor so that its mean action starts at acceleration 0 "
+                         "(the box's centre brakes at -1.5 m/s^2)")
     ap.add_argument("--train-seed", type=int, default=910000)
     ap.add_argument("--eval-seeds", type=int, nargs="+", default=list(range(21450, 21470)))
     ap.add_argument("--out", type=Path, default=Path("results/mappo"))
