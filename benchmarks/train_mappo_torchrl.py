@@ -81,11 +81,11 @@ def make_modules(env, hidden: int, hold_speed_start: bool = False):
     n_obs = env.observation_spec[GROUP, "observation"].shape[-1]
     act_spec = env.full_action_spec[GROUP, "action"]
     n_act = act_spec.shape[-1]
+    low, high = act_spec.space.low[0], act_spec.space.high[0]
     layers = [MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=2 * n_act,
                             n_agents=n_agents, centralised=False, share_params=True, depth=2,
                             num_cells=hidden, activation_class=torch.nn.Tanh)]
     if hold_speed_start:  # the squashed mean starts at acceleration 0, lateral speed 0
-        low, high = act_spec.space.low[0], act_spec.space.high[0]
         centre = torch.atanh((2.0 * (0.0 - low) / (high - low) - 1.0).float())
         layers.append(_offset_module(torch.cat([centre, torch.zeros(n_act)])))
     actor_net = torch.nn.Sequential(*layers, NormalParamExtractor())
@@ -94,7 +94,7 @@ def make_modules(env, hidden: int, hold_speed_start: bool = False):
                                 out_keys=[(GROUP, "loc"), (GROUP, "scale")]),
         spec=act_spec, in_keys=[(GROUP, "loc"), (GROUP, "scale")],
         out_keys=[(GROUP, "action")], distribution_class=TanhNormal,
-        distribution_kwargs={"low": act_spec.space.low[0], "high": act_spec.space.high[0]},
+        distribution_kwargs={"low": low, "high": high},
         return_log_prob=True, log_prob_key=(GROUP, "sample_log_prob"))
     critic = TensorDictModule(
         MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=1, n_agents=n_agents,
@@ -117,8 +117,7 @@ def evaluate(actor, scenario: str, duration_s: float, seeds: list[int]) -> dict:
         with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
             td = env.rollout(100_000, policy=actor, break_when_any_done=True)
         info = td["next", GROUP, "info"]
-        on = info["active"].bool().any(0).squeeze(-1) if info["active"].ndim > 2 \
-            else info["active"].bool().any(0)
+        on = info["active"].bool().any(0).reshape(-1)  # the AVs that were on the road
         ret = td["next", GROUP, "reward"].sum(0).reshape(-1)
         returns.append(float(ret[on].mean()) if on.any() else 0.0)
         collisions.append(bool(info["collision"].bool().any()))

@@ -55,11 +55,11 @@ def test_absent_vehicles_are_inactive_and_the_trajectory_is_the_dynamic_rosters(
                 actions[a] = np.full(2, np.nan, np.float32)
         obs, rewards, terms, truncs, infos = fixed.step(actions)
         dynamic.step({a: actions[a] for a in dynamic.agents})
+        arrived.update(a for a in roster if infos[a]["active"])
         for a in roster:
             if not infos[a]["active"]:
                 assert rewards[a] == 0.0 or infos[a]["exited"]
                 assert infos[a]["exited"] or not obs[a].any()
-            arrived.update(a for a in roster if infos[a]["active"])
             if a not in arrived and not a.startswith("mv_"):  # a ramp vehicle yet to come
                 assert not infos[a]["merged"] and not infos[a]["forced_stop"], a
             seen_exit |= bool(infos[a]["exited"])

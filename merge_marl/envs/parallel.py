@@ -541,8 +541,9 @@ class MergeParallelEnv(ParallelEnv):
         for a, info in out.items():
             i = slot[a]
             if ramp[i]:  # the fixed roster's vehicle that has not arrived: not merged yet
-                info["merged"] = merged[i] and (seen is None or seen[i])
-                info["forced_stop"] = forced[i] and (seen is None or seen[i])
+                arrived = seen is None or seen[i]
+                info["merged"] = merged[i] and arrived
+                info["forced_stop"] = forced[i] and arrived
         for a in exited:
             if a in out:
                 out[a]["exited"] = True

@@ -159,7 +159,7 @@ def simulate_joint(av_s: float, av_v: float, av_a: float, mv_s: float, mv_v: flo
              float(leader_s) if has_leader else 1.0e9, float(leader_v) if has_leader else 0.0,
              has_leader, float(v_des), float(boost), float(av_headway), float(mv_headway),
              float(yield_margin), float(mp.v0), float(conflict_point(float(av_s))),
-             param_vector(av_idm), param_vector(mp), _BOUNDS, traj_x, traj_v)
+             param_vector(av_idm), param_vector(mp), _ROLLOUT_CONSTANTS, traj_x, traj_v)
     S = np.moveaxis(traj_x, 0, -1)       # (2 vehicles, 2, 2, steps + 1)
     Vt = np.moveaxis(traj_v, 0, -1)
     A = np.empty_like(Vt)
@@ -171,12 +171,13 @@ def simulate_joint(av_s: float, av_v: float, av_a: float, mv_s: float, mv_v: flo
 #: The rollout's constants (they travel as an argument: Numba's disk cache would not notice a
 #: changed constant): the acceleration bounds (m/s^2) of the AV (the MPC's) and the MV (the
 #: road's), the step (s), the vehicle length (m).
-_BOUNDS = np.array([AV_A_MIN, AV_A_MAX, road.A_MIN, road.A_MAX, road.TS, road.VEHICLE_LENGTH])
+_ROLLOUT_CONSTANTS = np.array([AV_A_MIN, AV_A_MAX, road.A_MIN, road.A_MAX, road.TS,
+                               road.VEHICLE_LENGTH])
 
 
 @njit(cache=True)
 def _rollout(av_s, av_v, mv_s, mv_v, leader_s, leader_v, has_leader, v_des, boost, av_hw,
-             mv_hw, yield_margin, mv_v0, point, av_prm, mv_prm, bounds, traj_x, traj_v):
+             mv_hw, yield_margin, mv_v0, point, av_prm, mv_prm, consts, traj_x, traj_v):
     """The four cells' forward Euler (module docstring) into ``traj_x``/``traj_v`` ``(steps +
     1, 2 vehicles (AV, MV), 2 AV actions, 2 MV actions)`` (m, m/s). Per step and cell, the four
     evaluations of the one IDM (:func:`merge_marl.sim.idm._idm`; ``av_prm``/``mv_prm`` from
@@ -184,7 +185,7 @@ def _rollout(av_s, av_v, mv_s, mv_v, leader_s, leader_v, has_leader, v_des, boos
     merges), AV -> MV (virtual), MV -> leader (raised when it accelerates), MV -> AV (virtual);
     a yielding vehicle with its opponent still behind follows the arrival law instead. The
     leader (``has_leader`` false: none, free road) moves at constant speed."""
-    ts, length = bounds[4], bounds[5]
+    ts, length = consts[4], consts[5]
     a_s0, a_amax, a_b, a_delta, a_min_gap = av_prm[0], av_prm[1], av_prm[2], int(av_prm[3]), \
         av_prm[6]
     m_s0, m_amax, m_b, m_delta, m_min_gap = mv_prm[0], mv_prm[1], mv_prm[2], int(mv_prm[3]), \
@@ -207,22 +208,26 @@ def _rollout(av_s, av_v, mv_s, mv_v, leader_s, leader_v, has_leader, v_des, boos
                               a_min_gap)
                     i2 = _idm(vm, 1.0, 0.0, False, mv_hw, m_s0, m_amax, m_b, m_delta, v0_mv,
                               m_min_gap)
-                i1 = _idm(va, xm - xa - length, va - vm, True, av_hw, a_s0, a_amax, a_b,
-                          a_delta, v_des, a_min_gap)
-                i3 = _idm(vm, xa - xm - length, vm - va, True, mv_hw, m_s0, m_amax, m_b,
-                          m_delta, mv_v0, m_min_gap)
-                # a yielding vehicle with its opponent still behind: arrive yield_margin s after
-                d_av, d_mv = point - xa, point - xm
-                t_av = max(d_mv / max(vm, 0.1) + yield_margin, 0.5)
-                t_mv = max(d_av / max(va, 0.1) + yield_margin, 0.5)
-                virt_av = min(max(2.0 * (d_av - va * t_av) / (t_av * t_av), i1), 0.0) \
-                    if xm < xa else i1
-                virt_mv = min(max(2.0 * (d_mv - vm * t_mv) / (t_mv * t_mv), i3), 0.0) \
-                    if xa < xm else i3
-                ua = i0 if i == 1 else min(i0, virt_av)
-                ua = min(max(ua, bounds[0]), bounds[1])
-                um = min(i2, m_amax) if j == 1 else min(i2, virt_mv)
-                um = min(max(um, bounds[2]), bounds[3])
+                # a yielding vehicle follows its opponent as a virtual leader, or, with the
+                # opponent still behind it, arrives yield_margin s after it
+                ua = i0
+                if i == 0:  # the AV yields
+                    i1 = _idm(va, xm - xa - length, va - vm, True, av_hw, a_s0, a_amax, a_b,
+                              a_delta, v_des, a_min_gap)
+                    t_av = max((point - xm) / max(vm, 0.1) + yield_margin, 0.5)
+                    virt = min(max(2.0 * (point - xa - va * t_av) / (t_av * t_av), i1), 0.0) \
+                        if xm < xa else i1
+                    ua = min(i0, virt)
+                ua = min(max(ua, consts[0]), consts[1])
+                um = min(i2, m_amax)
+                if j == 0:  # the MV yields
+                    i3 = _idm(vm, xa - xm - length, vm - va, True, mv_hw, m_s0, m_amax, m_b,
+                              m_delta, mv_v0, m_min_gap)
+                    t_mv = max((point - xa) / max(va, 0.1) + yield_margin, 0.5)
+                    virt = min(max(2.0 * (point - xm - vm * t_mv) / (t_mv * t_mv), i3), 0.0) \
+                        if xa < xm else i3
+                    um = min(i2, virt)
+                um = min(max(um, consts[2]), consts[3])
                 xa, xm, xl = xa + va * ts, xm + vm * ts, xl + leader_v * ts
                 va = max(va + ua * ts, 0.0)
                 vm = max(vm + um * ts, 0.0)

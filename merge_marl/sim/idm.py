@@ -384,7 +384,7 @@ def reactive_idm(obs, headway, omega, prm, game, accel, reactive, yielding, last
                 accel[i, k] = min(max(a_real, a_min), a_lim)
                 continue
             av_gap = av_s - s - length
-            impatient = v3 and stood[i, k] >= patience
+            impatient = stood[i, k] >= patience  # it only counts with merge_v3
             if impatient:  # it stood long enough for a ramp vehicle that does not go: it goes
                 yields = False
             elif game:
