@@ -38,9 +38,10 @@ import numpy as np
 import merge_marl
 from merge_marl.sim import road
 
-#: Fixed actions (PettingZoo env): the AV keeps its speed and steers in at 1 m/s; MVs coast.
+#: Fixed actions (PettingZoo env), each of its agent's action-space shape: the AV keeps its
+#: speed and steers in at 1 m/s; MVs coast and keep their lane.
 AV_ACTION = np.array([0.0, 1.0], dtype=np.float32)
-MV_ACTION = np.array([0.0], dtype=np.float32)
+MV_ACTION = np.array([0.0, 0.0], dtype=np.float32)
 
 
 def _timed(run: Callable[[float], int], seconds: float, repeats: int) -> dict:

@@ -9,6 +9,7 @@ row (``B = 1``); one slot per vehicle of the episode (:mod:`merge_marl.sim.world
 from __future__ import annotations
 
 import functools
+import math
 from typing import Any
 
 import numpy as np
@@ -224,7 +225,11 @@ class MergeParallelEnv(ParallelEnv):
         self._seed = seed
         self.instance = self._sampled.sample(self._rng)
         self.world = World.empty(1, self.n_slots)
+        w = self.world  # row 0's views, made once (a view costs more than a small kernel's work)
+        self._row = (w.s[0], w.v[0], w.a[0], w.crashed[0], w.ramp[0], w.merged[0],
+                     w.forced_stop[0], w.exited[0], w.active[0])
         self._roster_key: list[str] | None = None
+        self._fill_key: list[str] | None = None
         self._drivers: dict[str, Any] = {}
         self._clipped = dict.fromkeys(self.possible_agents, 0)
         self.av_decision = {}
@@ -262,8 +267,8 @@ class MergeParallelEnv(ParallelEnv):
         _, exited, entered, over = self._advance(accel, lateral)
         every = len(self._all_obs) == len(before)  # every observed vehicle is an agent
         obs = self._all_obs if every else {a: self._all_obs[a] for a in before}
-        values = self._reward_buf.tolist()
-        rewards = {a: values[self._slot[a]] for a in before}
+        values, slot = self._reward_buf.tolist(), self._slot
+        rewards = {a: values[slot[a]] for a in before}
         while not over and not self._acting:  # no agent on the road: traffic runs on alone
             _, more_exited, more, over = self._advance(*self._validated_actions({}))
             exited += more_exited
@@ -281,11 +286,11 @@ class MergeParallelEnv(ParallelEnv):
         for a in exited:  # left at the exit: terminated, not truncated
             if a in terminations:
                 terminations[a], truncations[a] = True, False
-        for a in entered:
-            rewards.setdefault(a, 0.0)
+        if new:  # an agent that entered this step has earned nothing yet
+            rewards = {a: rewards.get(a, 0.0) for a in reported}
         if self.render_mode == "human":
             self.render()
-        return obs, {a: rewards[a] for a in reported}, terminations, truncations, infos
+        return obs, rewards, terminations, truncations, infos
 
     def _fixed_step(self, accel: np.ndarray, lateral: np.ndarray):
         """``step`` with the fixed roster: one physical step, every possible agent reported."""
@@ -322,22 +327,27 @@ class MergeParallelEnv(ParallelEnv):
         arrivals; returns ``(stepped, exited, entered, over)`` (vehicle ids) and updates
         ``_live`` and ``agents``."""
         w = self.world
-        a_before = w.a[0].copy()
-        merged_before = w.merged[0].copy()
+        s, v, a, crashed, ramp, merged, forced, gone_flags, _ = self._row
+        a_before = a.copy()
+        merged_before = merged.copy()
         # no forced stop outside the inflow family: the flags after stand for before
-        forced_before = w.forced_stop[0].copy() if self.inflow else w.forced_stop[0]
+        forced_before = forced.copy() if self.inflow else forced
         failed_before = bool(w.merge_failed[0])
         w.step(accel, lateral, checked=False)  # the action buffers are (1, N) float64
-        row_rewards(w.v[0], w.a[0], a_before, w.crashed[0], w.ramp[0], w.merged[0],
-                    merged_before, w.forced_stop[0], forced_before, w.s[0],
-                    float(w.conv_length[0]), bool(w.merge_failed[0]) and not failed_before,
+        failed = bool(w.merge_failed[0])
+        row_rewards(v, a, a_before, crashed, ramp, merged, merged_before, forced,
+                    forced_before, s, float(w.conv_length[0]), failed and not failed_before,
                     self._reward_buf)
         stepped = self._live
-        exited = ([a for a in stepped if w.exited[0, self._slot[a]]]
-                  if self.inflow and w.exited[0].any() else [])
-        entered = self._enter_arrivals() if self.inflow else []
-        over = (bool(w.collided[0]) or bool(w.merge_failed[0])
-                or int(w.step_count[0]) >= self.horizon)
+        exited, entered = [], []
+        if self.inflow:
+            n_gone = int(np.count_nonzero(gone_flags))  # the flag stays set once it has left
+            if n_gone != self._n_gone:
+                self._n_gone = n_gone
+                exited = [a for a in stepped if gone_flags[self._slot[a]]]
+            if int(w.step_count[0]) * road.TS + 1e-9 >= self._next_arrival:
+                entered = self._enter_arrivals()
+        over = bool(w.collided[0]) or failed or int(w.step_count[0]) >= self.horizon
         if over:
             self._set_live([])
         elif exited or entered:
@@ -381,6 +391,12 @@ class MergeParallelEnv(ParallelEnv):
         ramp = [(float(t), self._slot[a], float(arr.ramp_headway[k]), -1)
                 for k, (t, a) in enumerate(zip(arr.ramp_times, inst.ramp_agents, strict=True))]
         self._queues = ((main, -sc.entry_length, False), (ramp, -sc.ramp_length, True))
+        self._n_gone = 0
+        self._next_arrival = self._first_due()
+
+    def _first_due(self) -> float:
+        """The arrival time (s) of the next vehicle to enter, main road or ramp (inf: none)."""
+        return min((queue[0][0] for queue, _, _ in self._queues if queue), default=math.inf)
 
     def _enter_arrivals(self) -> list[str]:
         """Insert every arrival due by now (:func:`merge_marl.sim.inflow.insertion`), main road
@@ -402,6 +418,7 @@ class MergeParallelEnv(ParallelEnv):
                 agent = self._vehicles[i]
                 w.place(0, i, s, v, int(self._kind[i]), int(agent.split("_")[1]), max(k, 0))
                 entered.append(agent)
+        self._next_arrival = self._first_due()
         if entered:
             w.refresh_neighbours()
         for agent in entered:
@@ -437,20 +454,21 @@ class MergeParallelEnv(ParallelEnv):
             raise ValueError(f"actions must be a dict keyed by agent id, got "
                              f"{type(actions).__name__}")
         live = self._agent_set
-        unknown = [a for a in actions if a not in live]
-        if unknown and self._fixed:  # an absent vehicle's action is ignored
-            unknown = [a for a in unknown if a not in self._possible_set]
-            actions = {a: x for a, x in actions.items() if a in live}
-        if unknown:
-            raise ValueError(f"unknown agent key(s) {unknown} in actions; live agents: "
-                             f"{self.agents}")
-        missing = [a for a in self._acting if a not in actions]
-        if missing:
-            raise ValueError(f"missing action for agent(s) {missing}")
+        if actions.keys() != live:  # (the common case, one set comparison, needs no lists)
+            unknown = [a for a in actions if a not in live]
+            if unknown and self._fixed:  # an absent vehicle's action is ignored
+                unknown = [a for a in unknown if a not in self._possible_set]
+                actions = {a: x for a, x in actions.items() if a in live}
+            if unknown:
+                raise ValueError(f"unknown agent key(s) {unknown} in actions; live agents: "
+                                 f"{self.agents}")
+            missing = [a for a in self._acting if a not in actions]
+            if missing:
+                raise ValueError(f"missing action for agent(s) {missing}")
         # one flat vector [accelerations per slot, lateral speeds per slot], checked and
         # clipped in one call (an inactive slot's entries are finite and ignored by the core)
         buf = self._act_buf
-        self._fill(buf, actions, self._acting)
+        self._fill_agents(buf, actions)
         drivers = [a for a in self._live if a in self._drivers] if self._drivers else ()
         if drivers:
             if not np.isfinite(buf).all():  # name the agent before a built-in driver moves on
@@ -475,6 +493,28 @@ class MergeParallelEnv(ParallelEnv):
         n = self.n_slots
         out = self._act_out
         return out[None, :n], out[None, n:]
+
+    def _fill_agents(self, buf: np.ndarray, actions: dict[str, Any]) -> None:
+        """Write the acting agents' actions into the flat action vector: in one conversion when
+        every one is two floats (the common case), else agent by agent (:meth:`_fill`)."""
+        agents = self._acting
+        if agents is not self._fill_key:  # the roster changed: where each agent's values go
+            n = self.n_slots
+            self._fill_key, self._fill_fast = agents, True
+            self._fill_pos = np.array([p for a in agents for p in (self._slot[a],
+                                                                   n + self._slot[a])],
+                                      dtype=np.int64)
+        if self._fill_fast:
+            try:
+                values = np.array([actions[a] for a in agents])
+            except (TypeError, ValueError):  # ragged or not numeric: the per-agent path
+                values = None
+            if values is not None and values.shape == (len(agents), 2) and \
+                    values.dtype.kind == "f":
+                buf[self._fill_pos] = values.reshape(-1)
+                return
+            self._fill_fast = False  # (e.g. MVs giving one value: not tried again this roster)
+        self._fill(buf, actions, agents)
 
     def _fill(self, buf: np.ndarray, actions: dict[str, Any], agents: list[str]) -> None:
         """Write the actions of ``agents`` into the flat action vector (a ValueError naming an
@@ -527,19 +567,30 @@ class MergeParallelEnv(ParallelEnv):
 
     def _infos(self, obs: dict[str, np.ndarray], exited) -> dict[str, dict]:
         w = self.world
-        merged = w.merged[0].tolist()
-        forced = w.forced_stop[0].tolist()
-        seen = (w.active[0] | w.exited[0]).tolist() if self.inflow else None
+        *_, merged_row, forced_row, exited_row, active_row = self._row
+        merged = merged_row.tolist()
+        forced = forced_row.tolist()
+        on = active_row.tolist()
+        seen = (active_row | exited_row).tolist() if self.inflow else None
         # every ramp vehicle on the road or gone has merged (Table II: every slot is on it)
-        all_merged = all(merged[i] for i in self._ramp_slots if seen is None or seen[i])
+        all_merged = True
+        for i in self._ramp_slots:
+            if not merged[i] and (seen is None or seen[i]):
+                all_merged = False
+                break
         base = {"collision": bool(w.collided[0]), "merge_failed": bool(w.merge_failed[0]),
                 "step": int(w.step_count[0]), "all_merged": all_merged, "exited": False,
                 "merged": all_merged}
-        on = w.active[0].tolist()
         slot, clipped, ramp = self._slot, self._clipped, self._is_ramp
-        out = {a: {**base, "active": on[slot[a]], "clipped": clipped[a]} for a in obs}
-        for a, info in out.items():
+        template = {**base, "active": True, "clipped": 0}
+        out = {}
+        for a in obs:
             i = slot[a]
+            info = out[a] = template.copy()  # (a copy is cheaper than building the dict)
+            if not on[i]:
+                info["active"] = False
+            if clipped[a]:
+                info["clipped"] = clipped[a]
             if ramp[i]:  # the fixed roster's vehicle that has not arrived: not merged yet
                 arrived = seen is None or seen[i]
                 info["merged"] = merged[i] and arrived
