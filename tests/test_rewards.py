@@ -54,3 +54,38 @@ def test_row_rewards_by_hand():
                 np.zeros(n, dtype=bool), np.zeros(n, dtype=bool),
                 np.array([100.0, 30.0, 20.0]), 100.0, True, out)
     assert out.tolist() == pytest.approx([0.1 + R_MERGE_FAILED, 0.1, 0.1])
+
+
+@pytest.mark.parametrize("scenario", ["S1", "inflow2-25"])
+def test_fused_step_and_reward_equals_world_step_then_row_rewards(scenario):
+    """The PettingZoo env's one-call step (``step_and_reward``) against its two parts called
+    separately (``World.step``, then ``row_rewards`` from copies of the state before), on
+    random actions along real episodes: every state array and every reward equal."""
+    import copy
+
+    from merge_marl.sim.rewards import row_rewards, step_and_reward
+
+    env = merge_marl.parallel_env(scenario)
+    env.reset(seed=5)
+    rng = np.random.default_rng(5)
+    n = env.n_slots
+    for _ in range(150):
+        w = env.world
+        ref = copy.deepcopy(w)
+        accel = rng.uniform(-6.0, 3.0, (1, n))
+        lateral = rng.uniform(-1.0, 1.0, (1, n))
+        a0, m0, f0 = ref.a[0].copy(), ref.merged[0].copy(), ref.forced_stop[0].copy()
+        failed0 = bool(ref.merge_failed[0])
+        ref.step(accel, lateral)
+        expected = np.empty(n)
+        row_rewards(ref.v[0], ref.a[0], a0, ref.crashed[0], ref.ramp[0], ref.merged[0], m0,
+                    ref.forced_stop[0], f0, ref.s[0], float(ref.conv_length[0]),
+                    bool(ref.merge_failed[0]) and not failed0, expected)
+        got = np.empty(n)
+        step_and_reward(*w.step_arrays(), accel, lateral, np.empty(n), np.empty(n, bool),
+                        np.empty(n, bool), got)
+        assert np.array_equal(got, expected)
+        for fast, slow in zip(w.step_arrays(), ref.step_arrays(), strict=True):
+            assert np.array_equal(fast, slow)
+        if w.collided[0] or w.merge_failed[0]:
+            break

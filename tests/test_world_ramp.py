@@ -137,3 +137,27 @@ def test_insertion_by_hand():
     gap = -290.0 - s - L
     assert gap == pytest.approx(desired_gap(6.0, 6.0, 1.5))
     assert idm_acceleration(v, gap, 0.0, 1.5, p) == pytest.approx(-p.a_max * (6.0 / 12.0) ** 4)
+
+
+def test_fused_observations_equal_the_two_builders():
+    """``observations`` (one compiled call) gives exactly ``mv_observations`` and
+    ``av_observations`` of the same egos, along a two-lane inflow episode."""
+    import merge_marl
+    from merge_marl.sim.observation import observations
+
+    env = merge_marl.parallel_env("inflow2-25")
+    env.reset(seed=2)
+    steps = 0
+    while env.agents and steps < 120:
+        w = env.world
+        ramp = np.flatnonzero(w.ramp[0])
+        egos = np.array([[*ramp.tolist(), -1]], dtype=np.int64)
+        mv, av = observations(w, egos, np.float32)
+        assert np.array_equal(mv, mv_observations(w, np.float32))
+        assert np.array_equal(av, av_observations(w, np.float32, egos))
+        none, av_only = observations(w, egos, mvs=False)
+        assert none.shape == (1, 0, mv.shape[2])
+        assert np.array_equal(av_only, av_observations(w, egos=egos))
+        env.step({a: env.action_space(a).sample() * 0 for a in env.agents})
+        steps += 1
+    assert steps > 50

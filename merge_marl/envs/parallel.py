@@ -33,13 +33,8 @@ from merge_marl.envs.drivers import (
     mv_factory,
 )
 from merge_marl.sim import road
-from merge_marl.sim.observation import (
-    AV_OBS_DIM,
-    MV_OBS_DIM,
-    av_observations,
-    mv_observations,
-)
-from merge_marl.sim.rewards import row_rewards
+from merge_marl.sim.observation import AV_OBS_DIM, MV_OBS_DIM, observations
+from merge_marl.sim.rewards import step_and_reward
 from merge_marl.sim.scenario import AnyScenario, get_scenario, is_inflow
 from merge_marl.sim.world import KIND_AV, KIND_HV, KIND_MV, World
 
@@ -187,6 +182,8 @@ class MergeParallelEnv(ParallelEnv):
         self._act_out = np.zeros(2 * n)
         self._act_clipped = np.zeros(2 * n, dtype=bool)
         self._reward_buf = np.zeros(n)
+        # scratch for the state before a step: accelerations, merged and forced-stop flags
+        self._before = (np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool))
         self._no_merge = np.zeros(n, dtype=bool)
 
     @property
@@ -226,8 +223,8 @@ class MergeParallelEnv(ParallelEnv):
         self.instance = self._sampled.sample(self._rng)
         self.world = World.empty(1, self.n_slots)
         w = self.world  # row 0's views, made once (a view costs more than a small kernel's work)
-        self._row = (w.s[0], w.v[0], w.a[0], w.crashed[0], w.ramp[0], w.merged[0],
-                     w.forced_stop[0], w.exited[0], w.active[0])
+        self._row = (w.merged[0], w.forced_stop[0], w.exited[0], w.active[0])
+        self._step_arrays = w.step_arrays()
         self._roster_key: list[str] | None = None
         self._fill_key: list[str] | None = None
         self._drivers: dict[str, Any] = {}
@@ -327,17 +324,10 @@ class MergeParallelEnv(ParallelEnv):
         arrivals; returns ``(stepped, exited, entered, over)`` (vehicle ids) and updates
         ``_live`` and ``agents``."""
         w = self.world
-        s, v, a, crashed, ramp, merged, forced, gone_flags, _ = self._row
-        a_before = a.copy()
-        merged_before = merged.copy()
-        # no forced stop outside the inflow family: the flags after stand for before
-        forced_before = forced.copy() if self.inflow else forced
-        failed_before = bool(w.merge_failed[0])
-        w.step(accel, lateral, checked=False)  # the action buffers are (1, N) float64
+        gone_flags = self._row[2]
+        # World.step and the rewards in one compiled call; the action buffers are (1, N) float64
+        step_and_reward(*self._step_arrays, accel, lateral, *self._before, self._reward_buf)
         failed = bool(w.merge_failed[0])
-        row_rewards(v, a, a_before, crashed, ramp, merged, merged_before, forced,
-                    forced_before, s, float(w.conv_length[0]), failed and not failed_before,
-                    self._reward_buf)
         stepped = self._live
         exited, entered = [], []
         if self.inflow:
@@ -500,10 +490,13 @@ class MergeParallelEnv(ParallelEnv):
         agents = self._acting
         if agents is not self._fill_key:  # the roster changed: where each agent's values go
             n = self.n_slots
+            slots = [self._slot[a] for a in agents]
             self._fill_key, self._fill_fast = agents, True
-            self._fill_pos = np.array([p for a in agents for p in (self._slot[a],
-                                                                   n + self._slot[a])],
-                                      dtype=np.int64)
+            # consecutive slots (every Table II and random episode): two slice writes
+            lo = slots[0] if slots else 0
+            self._fill_span = ((lo, lo + len(slots))
+                               if slots == list(range(lo, lo + len(slots))) else None)
+            self._fill_pos = np.array([p for i in slots for p in (i, n + i)], dtype=np.int64)
         if self._fill_fast:
             try:
                 values = np.array([actions[a] for a in agents])
@@ -511,7 +504,13 @@ class MergeParallelEnv(ParallelEnv):
                 values = None
             if values is not None and values.shape == (len(agents), 2) and \
                     values.dtype.kind == "f":
-                buf[self._fill_pos] = values.reshape(-1)
+                if self._fill_span is None:
+                    buf[self._fill_pos] = values.reshape(-1)
+                else:
+                    lo, hi = self._fill_span
+                    n = self.n_slots
+                    buf[lo:hi] = values[:, 0]
+                    buf[n + lo:n + hi] = values[:, 1]
                 return
             self._fill_fast = False  # (e.g. MVs giving one value: not tried again this roster)
         self._fill(buf, actions, agents)
@@ -551,23 +550,24 @@ class MergeParallelEnv(ParallelEnv):
             kinds = [int(self._kind[i]) for i in slots]
             mvs = [(a, i) for a, i, k in zip(vehicles, slots, kinds, strict=True) if k == KIND_MV]
             ramp = [a for a, k in zip(vehicles, kinds, strict=True) if k != KIND_MV]
-            egos = np.array([[self._slot[a] for a in ramp]], dtype=np.int64)
+            egos = np.array([[self._slot[a] for a in ramp]], dtype=np.int64).reshape(1, -1)
             self._roster_key, self._roster = vehicles, (mvs, ramp, egos)
         mvs, ramp, egos = self._roster
         obs: dict[str, np.ndarray] = {}
+        mv, av = observations(w, egos, np.float32, mvs=bool(mvs))
         if mvs:
-            mv = mv_observations(w, np.float32)[0]
+            mv = mv[0]
             for a, i in mvs:
                 obs[a] = mv[i]
         if ramp:
-            av = av_observations(w, np.float32, egos)[0]
+            av = av[0]
             for k, a in enumerate(ramp):
                 obs[a] = av[k]
         self._all_obs = obs
 
     def _infos(self, obs: dict[str, np.ndarray], exited) -> dict[str, dict]:
         w = self.world
-        *_, merged_row, forced_row, exited_row, active_row = self._row
+        merged_row, forced_row, exited_row, active_row = self._row
         merged = merged_row.tolist()
         forced = forced_row.tolist()
         on = active_row.tolist()

@@ -481,3 +481,17 @@ def av_observations(s, v, a, y, active, ramp, merged, kind, number, ramp_leader,
                 o[base + 2] = s[b, i]
                 o[base + 3] = v[b, i]
                 o[base + 4] = a[b, i]
+
+
+@njit(cache=True)
+def observations(s, v, a, y, active, ramp, merged, leader, follower, n_lanes, lane,
+                 lane_leader, lane_follower, kind, number, ramp_leader, conv_length, egos,
+                 n_slots, v_min, mv_out, av_out):
+    """:func:`mv_observations` into ``mv_out`` (skipped when it has no slots, ``(B, 0, D)``) and
+    :func:`av_observations` of ``egos`` into ``av_out``, in one call (the PettingZoo env's: a
+    call from Python costs about as much as one row's work)."""
+    if mv_out.shape[1] == s.shape[1]:
+        mv_observations(s, v, a, y, active, ramp, merged, leader, follower, n_lanes, lane,
+                        lane_leader, lane_follower, v_min, mv_out)
+    av_observations(s, v, a, y, active, ramp, merged, kind, number, ramp_leader, conv_length,
+                    egos, n_slots, v_min, av_out)

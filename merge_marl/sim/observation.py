@@ -105,6 +105,21 @@ def av_observations(world: World, dtype: type = np.float64,
     return out[:, 0] if egos is None else out
 
 
+def observations(world: World, egos: np.ndarray, dtype: type = np.float64,
+                 mvs: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Both layouts in one compiled call: ``(mv_observations(world, dtype), av_observations(world,
+    dtype, egos))``, the first ``(B, 0, MV_OBS_DIM)`` with ``mvs=False``. ``egos`` ``(B, E)``
+    C-contiguous int64 slot indices (-1: zeros)."""
+    B, N = world.s.shape
+    mv = np.empty((B, N if mvs else 0, MV_OBS_DIM), dtype=dtype)
+    av = np.empty((B, egos.shape[1], AV_OBS_DIM), dtype=dtype)
+    w = world
+    kernels.observations(w.s, w.v, w.a, w.y, w.active, w.ramp, w.merged, w.leader, w.follower,
+                         w.n_lanes, w.lane, w.lane_leader, w.lane_follower, w.kind, w.number,
+                         w.ramp_leader, w.conv_length, egos, AV_SLOTS, games.V_MIN, mv, av)
+    return mv, av
+
+
 def slot_agent(obs_id: float) -> str:
     """The agent id an AV observation slot's ``id`` names (``7`` -> ``mv_7``, ``100002`` ->
     ``av_2``, ``200003`` -> ``hv_3``)."""

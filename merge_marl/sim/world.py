@@ -246,10 +246,16 @@ class World:
                              f"{lateral_speed.shape}")
         self._kernel_step(accel, np.ascontiguousarray(lateral_speed))
 
+    def step_arrays(self) -> tuple[np.ndarray, ...]:
+        """The state arrays :func:`merge_marl.sim.kernels.step` updates, in its argument order
+        (before ``accel`` and ``lateral_speed``). The arrays are updated in place, never
+        replaced, so a caller may keep the tuple for the life of the world."""
+        return (self.s, self.v, self.a, self.y, self.vy, self.active, self.ramp, self.merged,
+                self.merge_step, self.forced_stop, self.exited, self.crashed, self.leader,
+                self.follower, self.ramp_leader, self.ramp_follower, self.step_count,
+                self.conv_length, self.exit_s, self.wait_at_end, self.collided,
+                self.merge_failed, self.n_lanes, self.lane, self.lane_leader,
+                self.lane_follower)
+
     def _kernel_step(self, accel: np.ndarray, lateral_speed: np.ndarray) -> None:
-        kernels.step(self.s, self.v, self.a, self.y, self.vy, self.active, self.ramp,
-                     self.merged, self.merge_step, self.forced_stop, self.exited, self.crashed,
-                     self.leader, self.follower, self.ramp_leader, self.ramp_follower,
-                     self.step_count, self.conv_length, self.exit_s, self.wait_at_end,
-                     self.collided, self.merge_failed, self.n_lanes, self.lane,
-                     self.lane_leader, self.lane_follower, accel, lateral_speed)
+        kernels.step(*self.step_arrays(), accel, lateral_speed)
