@@ -33,7 +33,7 @@ from merge_marl.envs.drivers import (
     mv_factory,
 )
 from merge_marl.sim import road
-from merge_marl.sim.observation import AV_OBS_DIM, MV_OBS_DIM, observations
+from merge_marl.sim.observation import AV_OBS_DIM, MV_OBS_DIM, observer
 from merge_marl.sim.rewards import step_and_reward
 from merge_marl.sim.scenario import AnyScenario, get_scenario, is_inflow
 from merge_marl.sim.world import KIND_AV, KIND_HV, KIND_MV, World
@@ -168,6 +168,7 @@ class MergeParallelEnv(ParallelEnv):
             raise ValueError(f"scenario '{self.scenario.name}' has no vehicle of the "
                              f"controlled kinds {self.controlled} within {self.horizon} steps")
         self.possible_agents[:] = agents
+        self._ramp_agents = [a for a in agents if self._is_ramp[self._slot[a]]]
         self._possible_set = frozenset(agents)
         n = len(vehicles)
         self.n_slots = n
@@ -180,6 +181,8 @@ class MergeParallelEnv(ParallelEnv):
                                          np.where(ramp, AV_ACTION_HIGH[1], MV_ACTION_HIGH[1])))
         self._act_buf = np.zeros(2 * n)
         self._act_out = np.zeros(2 * n)
+        # the (1, N) accelerations and lateral speeds the core reads, views of _act_out
+        self._act_views = (self._act_out[None, :n], self._act_out[None, n:])
         self._act_clipped = np.zeros(2 * n, dtype=bool)
         self._reward_buf = np.zeros(n)
         # scratch for the state before a step: accelerations, merged and forced-stop flags
@@ -225,10 +228,12 @@ class MergeParallelEnv(ParallelEnv):
         w = self.world  # row 0's views, made once (a view costs more than a small kernel's work)
         self._row = (w.merged[0], w.forced_stop[0], w.exited[0], w.active[0])
         self._step_arrays = w.step_arrays()
+        self._observations = observer(w)
         self._roster_key: list[str] | None = None
         self._fill_key: list[str] | None = None
         self._drivers: dict[str, Any] = {}
         self._clipped = dict.fromkeys(self.possible_agents, 0)
+        self._ever_clipped: set[str] = set()  # the agents whose count is not 0
         self.av_decision = {}
         if self.inflow:
             self._start_inflow()
@@ -326,14 +331,13 @@ class MergeParallelEnv(ParallelEnv):
         w = self.world
         gone_flags = self._row[2]
         # World.step and the rewards in one compiled call; the action buffers are (1, N) float64
-        step_and_reward(*self._step_arrays, accel, lateral, *self._before, self._reward_buf)
+        any_exit = step_and_reward(*self._step_arrays, accel, lateral, *self._before,
+                                   self._reward_buf)
         failed = bool(w.merge_failed[0])
         stepped = self._live
         exited, entered = [], []
         if self.inflow:
-            n_gone = int(np.count_nonzero(gone_flags))  # the flag stays set once it has left
-            if n_gone != self._n_gone:
-                self._n_gone = n_gone
+            if any_exit:
                 exited = [a for a in stepped if gone_flags[self._slot[a]]]
             if int(w.step_count[0]) * road.TS + 1e-9 >= self._next_arrival:
                 entered = self._enter_arrivals()
@@ -381,7 +385,6 @@ class MergeParallelEnv(ParallelEnv):
         ramp = [(float(t), self._slot[a], float(arr.ramp_headway[k]), -1)
                 for k, (t, a) in enumerate(zip(arr.ramp_times, inst.ramp_agents, strict=True))]
         self._queues = ((main, -sc.entry_length, False), (ramp, -sc.ramp_length, True))
-        self._n_gone = 0
         self._next_arrival = self._first_due()
 
     def _first_due(self) -> float:
@@ -480,9 +483,8 @@ class MergeParallelEnv(ParallelEnv):
                 i = self._slot[agent]
                 if flags[i] or flags[n + i]:
                     self._clipped[agent] += 1
-        n = self.n_slots
-        out = self._act_out
-        return out[None, :n], out[None, n:]
+                    self._ever_clipped.add(agent)
+        return self._act_views
 
     def _fill_agents(self, buf: np.ndarray, actions: dict[str, Any]) -> None:
         """Write the acting agents' actions into the flat action vector: in one conversion when
@@ -543,7 +545,6 @@ class MergeParallelEnv(ParallelEnv):
     def _observe(self, vehicles: list[str]) -> None:
         """Compute the observations of ``vehicles`` into ``_all_obs`` (the agents' and the
         built-in drivers'; a vehicle that has left gets its last one)."""
-        w = self.world
         if vehicles is not self._roster_key and (  # who is observed changed: the slot lists
                 self._roster_key is None or vehicles != self._roster_key):
             slots = [self._slot[a] for a in vehicles]
@@ -554,7 +555,7 @@ class MergeParallelEnv(ParallelEnv):
             self._roster_key, self._roster = vehicles, (mvs, ramp, egos)
         mvs, ramp, egos = self._roster
         obs: dict[str, np.ndarray] = {}
-        mv, av = observations(w, egos, np.float32, mvs=bool(mvs))
+        mv, av = self._observations(egos, np.float32, bool(mvs))
         if mvs:
             mv = mv[0]
             for a, i in mvs:
@@ -571,28 +572,32 @@ class MergeParallelEnv(ParallelEnv):
         merged = merged_row.tolist()
         forced = forced_row.tolist()
         on = active_row.tolist()
-        seen = (active_row | exited_row).tolist() if self.inflow else None
+        gone = exited_row.tolist() if self.inflow else None
         # every ramp vehicle on the road or gone has merged (Table II: every slot is on it)
         all_merged = True
         for i in self._ramp_slots:
-            if not merged[i] and (seen is None or seen[i]):
+            if not merged[i] and (gone is None or on[i] or gone[i]):
                 all_merged = False
                 break
         base = {"collision": bool(w.collided[0]), "merge_failed": bool(w.merge_failed[0]),
                 "step": int(w.step_count[0]), "all_merged": all_merged, "exited": False,
                 "merged": all_merged}
-        slot, clipped, ramp = self._slot, self._clipped, self._is_ramp
+        slot = self._slot
         template = {**base, "active": True, "clipped": 0}
-        out = {}
-        for a in obs:
-            i = slot[a]
-            info = out[a] = template.copy()  # (a copy is cheaper than building the dict)
-            if not on[i]:
-                info["active"] = False
-            if clipped[a]:
-                info["clipped"] = clipped[a]
-            if ramp[i]:  # the fixed roster's vehicle that has not arrived: not merged yet
-                arrived = seen is None or seen[i]
+        out = {a: template.copy() for a in obs}  # (a copy is cheaper than building the dict)
+        if exited or self._fixed:  # the dynamic roster reports a vehicle off the road only
+            for a, info in out.items():  # in the step it leaves
+                if not on[slot[a]]:
+                    info["active"] = False
+        for a in self._ever_clipped:
+            if a in out:
+                out[a]["clipped"] = self._clipped[a]
+        # the ramp agents reported: the fixed roster's (every one), or observed ones
+        for a in self._ramp_agents if self._fixed else self._roster[1]:
+            info = out.get(a)
+            if info is not None:  # the fixed roster's vehicle that has not arrived: not merged
+                i = slot[a]
+                arrived = gone is None or on[i] or gone[i]
                 info["merged"] = merged[i] and arrived
                 info["forced_stop"] = forced[i] and arrived
         for a in exited:

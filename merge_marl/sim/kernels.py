@@ -204,7 +204,8 @@ def step(s, v, a, y, vy, active, ramp, merged, merge_step, forced_stop, exited, 
          leader, follower, ramp_leader, ramp_follower, step_count, conv_length, exit_s,
          wait_at_end, collided, merge_failed, n_lanes, lane, lane_leader, lane_follower,
          accel, lateral_speed):
-    """Advance every row one step in place (see :meth:`merge_marl.sim.world.World.step`)."""
+    """Advance every row one step in place (see :meth:`merge_marl.sim.world.World.step`);
+    return whether a vehicle left the road at the exit."""
     B, N = s.shape
     any_exit = False
     for b in range(B):
@@ -269,6 +270,7 @@ def step(s, v, a, y, vy, active, ramp, merged, merge_step, forced_stop, exited, 
                     exited[b, i] = True
         neighbours(s, y, active, ramp, merged, n_lanes, leader, follower, ramp_leader,
                    ramp_follower, lane, lane_leader, lane_follower)
+    return any_exit
 
 
 @njit(cache=True, inline="always")

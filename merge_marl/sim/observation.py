@@ -45,6 +45,7 @@ driving style: planners work only from what their agent observes.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -105,19 +106,32 @@ def av_observations(world: World, dtype: type = np.float64,
     return out[:, 0] if egos is None else out
 
 
+def observer(world: World) -> Callable[..., tuple[np.ndarray, np.ndarray]]:
+    """:func:`observations` bound to ``world``'s arrays, which the core updates in place and never
+    replaces (the PettingZoo env's per-step call, without looking them up at every step):
+    ``observe(egos, dtype=np.float64, mvs=True)``."""
+    w = world
+    arrays = (w.s, w.v, w.a, w.y, w.active, w.ramp, w.merged, w.leader, w.follower, w.n_lanes,
+              w.lane, w.lane_leader, w.lane_follower, w.kind, w.number, w.ramp_leader,
+              w.conv_length)
+    B, N = w.s.shape
+
+    def observe(egos: np.ndarray, dtype: type = np.float64,
+                mvs: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        mv = np.empty((B, N if mvs else 0, MV_OBS_DIM), dtype=dtype)
+        av = np.empty((B, egos.shape[1], AV_OBS_DIM), dtype=dtype)
+        kernels.observations(*arrays, egos, AV_SLOTS, games.V_MIN, mv, av)
+        return mv, av
+
+    return observe
+
+
 def observations(world: World, egos: np.ndarray, dtype: type = np.float64,
                  mvs: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Both layouts in one compiled call: ``(mv_observations(world, dtype), av_observations(world,
     dtype, egos))``, the first ``(B, 0, MV_OBS_DIM)`` with ``mvs=False``. ``egos`` ``(B, E)``
     C-contiguous int64 slot indices (-1: zeros)."""
-    B, N = world.s.shape
-    mv = np.empty((B, N if mvs else 0, MV_OBS_DIM), dtype=dtype)
-    av = np.empty((B, egos.shape[1], AV_OBS_DIM), dtype=dtype)
-    w = world
-    kernels.observations(w.s, w.v, w.a, w.y, w.active, w.ramp, w.merged, w.leader, w.follower,
-                         w.n_lanes, w.lane, w.lane_leader, w.lane_follower, w.kind, w.number,
-                         w.ramp_leader, w.conv_length, egos, AV_SLOTS, games.V_MIN, mv, av)
-    return mv, av
+    return observer(world)(egos, dtype, mvs)
 
 
 def slot_agent(obs_id: float) -> str:

@@ -68,16 +68,19 @@ def step_and_reward(s, v, a, y, vy, active, ramp, merged, merge_step, forced_sto
     :meth:`merge_marl.sim.world.World.step_arrays`) and its slots' rewards (:func:`row_rewards`)
     into ``out``, in one compiled call (the PettingZoo env's step: each call from Python costs
     about as much as the small kernels' work). ``a_before``, ``merged_before`` and
-    ``forced_before`` ``(N,)`` are scratch for the state before the step."""
+    ``forced_before`` ``(N,)`` are scratch for the state before the step. Returns whether a
+    vehicle left the road at the exit."""
     for i in range(s.shape[1]):
         a_before[i] = a[0, i]
         merged_before[i] = merged[0, i]
         forced_before[i] = forced_stop[0, i]
     failed_before = merge_failed[0]
-    kernels.step(s, v, a, y, vy, active, ramp, merged, merge_step, forced_stop, exited, crashed,
-                 leader, follower, ramp_leader, ramp_follower, step_count, conv_length, exit_s,
-                 wait_at_end, collided, merge_failed, n_lanes, lane, lane_leader,
-                 lane_follower, accel, lateral_speed)
+    any_exit = kernels.step(s, v, a, y, vy, active, ramp, merged, merge_step, forced_stop,
+                            exited, crashed, leader, follower, ramp_leader, ramp_follower,
+                            step_count, conv_length, exit_s, wait_at_end, collided,
+                            merge_failed, n_lanes, lane, lane_leader, lane_follower, accel,
+                            lateral_speed)
     row_rewards(v[0], a[0], a_before, crashed[0], ramp[0], merged[0], merged_before,
                 forced_stop[0], forced_before, s[0], conv_length[0],
                 merge_failed[0] and not failed_before, out)
+    return any_exit
