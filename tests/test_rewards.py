@@ -56,36 +56,56 @@ def test_row_rewards_by_hand():
     assert out.tolist() == pytest.approx([0.1 + R_MERGE_FAILED, 0.1, 0.1])
 
 
+
 @pytest.mark.parametrize("scenario", ["S1", "inflow2-25"])
-def test_fused_step_and_reward_equals_world_step_then_row_rewards(scenario):
-    """The PettingZoo env's one-call step (``step_and_reward``) against its two parts called
-    separately (``World.step``, then ``row_rewards`` from copies of the state before), on
-    random actions along real episodes: every state array and every reward equal."""
+def test_the_envs_one_call_step_equals_its_parts(scenario):
+    """The PettingZoo env's one-call step (``env_step``) against its three parts called
+    separately (``clip_actions``, ``World.step``, then ``row_rewards`` from copies of the state
+    before), on random actions, some outside the box, along real episodes: every state array,
+    clipped value, flag and reward equal; a NaN action changes nothing."""
     import copy
 
-    from merge_marl.sim.rewards import row_rewards, step_and_reward
+    from merge_marl.envs.actions import clip_actions
+    from merge_marl.envs.step_kernel import env_step
+    from merge_marl.sim.rewards import row_rewards
 
     env = merge_marl.parallel_env(scenario)
     env.reset(seed=5)
     rng = np.random.default_rng(5)
     n = env.n_slots
-    for _ in range(150):
+    low, high = env._act_low, env._act_high
+    scratch = (np.empty(n), np.empty(n, bool), np.empty(n, bool))
+    for t in range(150):
         w = env.world
         ref = copy.deepcopy(w)
-        accel = rng.uniform(-6.0, 3.0, (1, n))
-        lateral = rng.uniform(-1.0, 1.0, (1, n))
+        values = rng.uniform(-0.5, 0.5, 2 * n)
+        values[n:][~w.ramp[0]] = 0.0  # MVs keep their lanes (beside another: a collision)
+        values[rng.integers(n)] = rng.choice([-9.0, 9.0])  # outside the box: clipped
+        ref_out, ref_flags = np.empty(2 * n), np.empty(2 * n, bool)
+        first, n_clipped = clip_actions(values, low, high, ref_out, ref_flags)
         a0, m0, f0 = ref.a[0].copy(), ref.merged[0].copy(), ref.forced_stop[0].copy()
         failed0 = bool(ref.merge_failed[0])
-        ref.step(accel, lateral)
+        ref.step(ref_out[None, :n], ref_out[None, n:])
         expected = np.empty(n)
         row_rewards(ref.v[0], ref.a[0], a0, ref.crashed[0], ref.ramp[0], ref.merged[0], m0,
                     ref.forced_stop[0], f0, ref.s[0], float(ref.conv_length[0]),
                     bool(ref.merge_failed[0]) and not failed0, expected)
-        got = np.empty(n)
-        step_and_reward(*w.step_arrays(), accel, lateral, np.empty(n), np.empty(n, bool),
-                        np.empty(n, bool), got)
+        out, flags, got = np.empty(2 * n), np.empty(2 * n, bool), np.empty(n)
+        status = env_step(*w.step_arrays(), values, low, high, flags, out, out[None, :n],
+                          out[None, n:], *scratch, got)
+        assert status == (first, n_clipped, status[2], bool(ref.collided[0]),
+                          bool(ref.merge_failed[0]), int(ref.step_count[0]))
+        assert np.array_equal(out, ref_out) and np.array_equal(flags, ref_flags)
         assert np.array_equal(got, expected)
         for fast, slow in zip(w.step_arrays(), ref.step_arrays(), strict=True):
             assert np.array_equal(fast, slow)
+        if t == 40:  # a NaN: reported by index, and the world does not move
+            values[n + 1] = np.nan
+            before = copy.deepcopy(w)
+            assert env_step(*w.step_arrays(), values, low, high, flags, out, out[None, :n],
+                            out[None, n:], *scratch, got)[0] == n + 1
+            for now, then in zip(w.step_arrays(), before.step_arrays(), strict=True):
+                assert np.array_equal(now, then)
         if w.collided[0] or w.merge_failed[0]:
             break
+    assert t > 20

@@ -21,7 +21,6 @@ from merge_marl.envs.actions import (
     AV_ACTION_LOW,
     MV_ACTION_HIGH,
     MV_ACTION_LOW,
-    clip_actions,
 )
 from merge_marl.envs.drivers import (
     KINDS,
@@ -32,9 +31,9 @@ from merge_marl.envs.drivers import (
     hv_factory,
     mv_factory,
 )
+from merge_marl.envs.step_kernel import env_step
 from merge_marl.sim import road
 from merge_marl.sim.observation import AV_OBS_DIM, MV_OBS_DIM, observer
-from merge_marl.sim.rewards import step_and_reward
 from merge_marl.sim.scenario import AnyScenario, get_scenario, is_inflow
 from merge_marl.sim.world import KIND_AV, KIND_HV, KIND_MV, World
 
@@ -228,6 +227,7 @@ class MergeParallelEnv(ParallelEnv):
         w = self.world  # row 0's views, made once (a view costs more than a small kernel's work)
         self._row = (w.merged[0], w.forced_stop[0], w.exited[0], w.active[0])
         self._step_arrays = w.step_arrays()
+        self._status = (False, False, 0)  # (collided, merge_failed, step) after the last step
         self._observations = observer(w)
         self._roster_key: list[str] | None = None
         self._fill_key: list[str] | None = None
@@ -248,7 +248,7 @@ class MergeParallelEnv(ParallelEnv):
         self._set_live(self._live)
         self._observe(self._live)
         while not self._acting and not self._fixed:  # no agent on the road yet: traffic runs
-            if self._advance(*self._validated_actions({}))[3]:
+            if self._advance(self._validated_actions({}))[3]:
                 raise RuntimeError(f"no vehicle of the controlled kinds {self.controlled} "
                                    f"entered within the horizon of {self.horizon} steps")
         obs = self._reported_obs(self.agents)
@@ -262,17 +262,17 @@ class MergeParallelEnv(ParallelEnv):
             raise RuntimeError("call reset() before step()")
         if not self.agents:
             raise RuntimeError("the episode is over; call reset()")
-        accel, lateral = self._validated_actions(actions)  # raises before any state change
+        actions = self._validated_actions(actions)  # raises before any state change
         if self._fixed:
-            return self._fixed_step(accel, lateral)
+            return self._fixed_step(actions)
         before = list(self._acting)
-        _, exited, entered, over = self._advance(accel, lateral)
+        _, exited, entered, over = self._advance(actions)
         every = len(self._all_obs) == len(before)  # every observed vehicle is an agent
         obs = self._all_obs if every else {a: self._all_obs[a] for a in before}
         values, slot = self._reward_buf.tolist(), self._slot
         rewards = {a: values[slot[a]] for a in before}
         while not over and not self._acting:  # no agent on the road: traffic runs on alone
-            _, more_exited, more, over = self._advance(*self._validated_actions({}))
+            _, more_exited, more, over = self._advance(self._validated_actions({}))
             exited += more_exited
             entered += [a for a in more if agent_kind(a) in self.controlled]
         new = [a for a in entered if agent_kind(a) in self.controlled]
@@ -280,8 +280,8 @@ class MergeParallelEnv(ParallelEnv):
         if new:
             obs = {**obs, **{a: self._all_obs[a] for a in new}}
         infos = self._infos(obs, exited)
-        w = self.world
-        terminated = bool(w.collided[0]) or bool(w.merge_failed[0])
+        collided, failed, _ = self._status
+        terminated = collided or failed
         truncated = over and not terminated
         terminations = dict.fromkeys(reported, terminated)
         truncations = dict.fromkeys(reported, truncated)
@@ -294,18 +294,18 @@ class MergeParallelEnv(ParallelEnv):
             self.render()
         return obs, rewards, terminations, truncations, infos
 
-    def _fixed_step(self, accel: np.ndarray, lateral: np.ndarray):
+    def _fixed_step(self, actions: dict[str, Any]):
         """``step`` with the fixed roster: one physical step, every possible agent reported."""
         agents = self.agents
-        _, exited, _, over = self._advance(accel, lateral)
+        _, exited, _, over = self._advance(actions)
         obs = self._reported_obs(agents)
         values = self._reward_buf.tolist()
         on = self.world.active[0].tolist()
         rewards = {a: values[self._slot[a]] if on[self._slot[a]] or a in exited else 0.0
                    for a in agents}
         infos = self._infos(obs, exited)
-        w = self.world
-        terminated = bool(w.collided[0]) or bool(w.merge_failed[0])
+        collided, failed, _ = self._status
+        terminated = collided or failed
         terminations = dict.fromkeys(agents, terminated)
         truncations = dict.fromkeys(agents, over and not terminated)
         if over:
@@ -323,25 +323,35 @@ class MergeParallelEnv(ParallelEnv):
         return {a: seen[a] if a in seen else
                 np.zeros(self.observation_space(a).shape, dtype=np.float32) for a in agents}
 
-    def _advance(self, accel: np.ndarray, lateral: np.ndarray
-                 ) -> tuple[list[str], list[str], list[str], bool]:
-        """One physical step with validated actions: rewards into ``_reward_buf``, exits,
-        arrivals; returns ``(stepped, exited, entered, over)`` (vehicle ids) and updates
+    def _advance(self, actions: dict[str, Any]) -> tuple[list[str], list[str], list[str], bool]:
+        """One physical step with the action vector :meth:`_validated_actions` filled
+        (``actions``, every vehicle's, names a non-finite one): rewards into ``_reward_buf``,
+        exits, arrivals; returns ``(stepped, exited, entered, over)`` (vehicle ids) and updates
         ``_live`` and ``agents``."""
-        w = self.world
         gone_flags = self._row[2]
-        # World.step and the rewards in one compiled call; the action buffers are (1, N) float64
-        any_exit = step_and_reward(*self._step_arrays, accel, lateral, *self._before,
-                                   self._reward_buf)
-        failed = bool(w.merge_failed[0])
+        # clip, World.step and the rewards in one compiled call (nothing moves on a NaN)
+        first, n_clipped, any_exit, collided, failed, step = env_step(
+            *self._step_arrays, self._act_buf, self._act_low, self._act_high,
+            self._act_clipped, self._act_out, *self._act_views, *self._before,
+            self._reward_buf)
+        if first >= 0:
+            self._raise_not_finite(actions, self._act_buf)
+        if n_clipped:
+            flags, n = self._act_clipped, self.n_slots
+            for agent in self._acting:
+                i = self._slot[agent]
+                if flags[i] or flags[n + i]:
+                    self._clipped[agent] += 1
+                    self._ever_clipped.add(agent)
+        self._status = (collided, failed, step)
         stepped = self._live
         exited, entered = [], []
         if self.inflow:
             if any_exit:
                 exited = [a for a in stepped if gone_flags[self._slot[a]]]
-            if int(w.step_count[0]) * road.TS + 1e-9 >= self._next_arrival:
+            if step * road.TS + 1e-9 >= self._next_arrival:
                 entered = self._enter_arrivals()
-        over = bool(w.collided[0]) or failed or int(w.step_count[0]) >= self.horizon
+        over = collided or failed or step >= self.horizon
         if over:
             self._set_live([])
         elif exited or entered:
@@ -442,7 +452,10 @@ class MergeParallelEnv(ParallelEnv):
         self._drivers[agent] = driver
 
     # ------------------------------------------------------------------ actions
-    def _validated_actions(self, actions: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    def _validated_actions(self, actions: dict[str, Any]) -> dict[str, Any]:
+        """Check ``actions`` (a ValueError naming a bad key or agent), write them and the
+        built-in drivers' into the flat action vector ``_act_buf``; return every vehicle's
+        action by id (what :meth:`_advance` names a non-finite value from)."""
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict keyed by agent id, got "
                              f"{type(actions).__name__}")
@@ -473,18 +486,7 @@ class MergeParallelEnv(ParallelEnv):
                 self.av_decision = getattr(self._drivers[av], "last_decision", None) or {}
             self._fill(buf, driven, drivers)
             actions = {**actions, **driven}
-        first, n_clipped = clip_actions(buf, self._act_low, self._act_high, self._act_out,
-                                        self._act_clipped)
-        if first >= 0:
-            self._raise_not_finite(actions, buf)
-        if n_clipped:
-            flags, n = self._act_clipped, self.n_slots
-            for agent in self._acting:
-                i = self._slot[agent]
-                if flags[i] or flags[n + i]:
-                    self._clipped[agent] += 1
-                    self._ever_clipped.add(agent)
-        return self._act_views
+        return actions
 
     def _fill_agents(self, buf: np.ndarray, actions: dict[str, Any]) -> None:
         """Write the acting agents' actions into the flat action vector: in one conversion when
@@ -567,7 +569,6 @@ class MergeParallelEnv(ParallelEnv):
         self._all_obs = obs
 
     def _infos(self, obs: dict[str, np.ndarray], exited) -> dict[str, dict]:
-        w = self.world
         merged_row, forced_row, exited_row, active_row = self._row
         merged = merged_row.tolist()
         forced = forced_row.tolist()
@@ -579,9 +580,9 @@ class MergeParallelEnv(ParallelEnv):
             if not merged[i] and (gone is None or on[i] or gone[i]):
                 all_merged = False
                 break
-        base = {"collision": bool(w.collided[0]), "merge_failed": bool(w.merge_failed[0]),
-                "step": int(w.step_count[0]), "all_merged": all_merged, "exited": False,
-                "merged": all_merged}
+        collided, failed, step = self._status
+        base = {"collision": collided, "merge_failed": failed, "step": step,
+                "all_merged": all_merged, "exited": False, "merged": all_merged}
         slot = self._slot
         template = {**base, "active": True, "clipped": 0}
         out = {a: template.copy() for a in obs}  # (a copy is cheaper than building the dict)

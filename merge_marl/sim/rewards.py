@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from merge_marl.sim import kernels, road
+from merge_marl.sim import road
 
 W_PROGRESS = 0.1
 W_JERK = 0.01
@@ -57,30 +57,3 @@ def row_rewards(v, a, a_before, crashed, ramp, merged, merged_before, forced, fo
             new_failure and not merged[i] and s[i] >= conv_length))
         out[i] = vehicle_reward(v[i], a[i], a_before[i], crashed[i], newly, failed)
 
-
-@njit(cache=True)
-def step_and_reward(s, v, a, y, vy, active, ramp, merged, merge_step, forced_stop, exited,
-                    crashed, leader, follower, ramp_leader, ramp_follower, step_count,
-                    conv_length, exit_s, wait_at_end, collided, merge_failed, n_lanes, lane,
-                    lane_leader, lane_follower, accel, lateral_speed, a_before, merged_before,
-                    forced_before, out):
-    """One step of a one-row world (:func:`merge_marl.sim.kernels.step`, the arrays of
-    :meth:`merge_marl.sim.world.World.step_arrays`) and its slots' rewards (:func:`row_rewards`)
-    into ``out``, in one compiled call (the PettingZoo env's step: each call from Python costs
-    about as much as the small kernels' work). ``a_before``, ``merged_before`` and
-    ``forced_before`` ``(N,)`` are scratch for the state before the step. Returns whether a
-    vehicle left the road at the exit."""
-    for i in range(s.shape[1]):
-        a_before[i] = a[0, i]
-        merged_before[i] = merged[0, i]
-        forced_before[i] = forced_stop[0, i]
-    failed_before = merge_failed[0]
-    any_exit = kernels.step(s, v, a, y, vy, active, ramp, merged, merge_step, forced_stop,
-                            exited, crashed, leader, follower, ramp_leader, ramp_follower,
-                            step_count, conv_length, exit_s, wait_at_end, collided,
-                            merge_failed, n_lanes, lane, lane_leader, lane_follower, accel,
-                            lateral_speed)
-    row_rewards(v[0], a[0], a_before, crashed[0], ramp[0], merged[0], merged_before,
-                forced_stop[0], forced_before, s[0], conv_length[0],
-                merge_failed[0] and not failed_before, out)
-    return any_exit
