@@ -275,17 +275,16 @@ def step(s, v, a, y, vy, active, ramp, merged, merge_step, forced_stop, exited, 
 
 @njit(cache=True, inline="always")
 def _neighbour_fields(out, k, s, v, a, b, j):
-    """Write [present, s, v, a] of vehicle ``j`` of row ``b`` (-1: zeros) at ``out[k:k+4]``."""
-    if j >= 0:
-        out[k] = 1.0
-        out[k + 1] = s[b, j]
-        out[k + 2] = v[b, j]
-        out[k + 3] = a[b, j]
-    else:
-        out[k] = 0.0
-        out[k + 1] = 0.0
-        out[k + 2] = 0.0
-        out[k + 3] = 0.0
+    """Write [present, s, v, a] of vehicle ``j`` of row ``b`` (-1: zeros) at ``out[k:k+4]``
+    (without a branch on ``j``: whether a neighbour exists is data the CPU cannot predict, and
+    selects cost a third less than the mispredicted jumps)."""
+    present = j >= 0
+    jj = j if present else 0
+    sj, vj, aj = s[b, jj], v[b, jj], a[b, jj]
+    out[k] = 1.0 if present else 0.0
+    out[k + 1] = sj if present else 0.0
+    out[k + 2] = vj if present else 0.0
+    out[k + 3] = aj if present else 0.0
 
 
 @njit(cache=True, inline="always")
@@ -355,17 +354,15 @@ def _ramp_candidates(active, ramp, b, out):
 @njit(cache=True, inline="always")
 def _put_neighbour(out, b, i, k, s, v, a, j):
     """Write [present, s, v, a] of vehicle ``j`` of row ``b`` (-1: zeros) at ``out[b, i, k:k+4]``
-    (indexing ``out`` directly: a view per vehicle costs more than the whole observation)."""
-    if j >= 0:
-        out[b, i, k] = 1.0
-        out[b, i, k + 1] = s[b, j]
-        out[b, i, k + 2] = v[b, j]
-        out[b, i, k + 3] = a[b, j]
-    else:
-        out[b, i, k] = 0.0
-        out[b, i, k + 1] = 0.0
-        out[b, i, k + 2] = 0.0
-        out[b, i, k + 3] = 0.0
+    (indexing ``out`` directly: a view per vehicle costs more than the whole observation; no
+    branch on ``j``, as in :func:`_neighbour_fields`)."""
+    present = j >= 0
+    jj = j if present else 0
+    sj, vj, aj = s[b, jj], v[b, jj], a[b, jj]
+    out[b, i, k] = 1.0 if present else 0.0
+    out[b, i, k + 1] = sj if present else 0.0
+    out[b, i, k + 2] = vj if present else 0.0
+    out[b, i, k + 3] = aj if present else 0.0
 
 
 @njit(cache=True, inline="always")
