@@ -1,11 +1,14 @@
-"""Train parameter-shared AVs with MAPPO (TorchRL) on an inflow preset; evaluate on fresh seeds.
+"""Train parameter-shared AVs or MVs with MAPPO (TorchRL) on an inflow preset; evaluate on fresh
+seeds.
 
-Every AV of the scenario is an agent of one TorchRL group (``av``) through
-``PettingZooWrapper(use_mask=True)`` on the fixed roster (``roster="fixed"``); the MVs and the
-human ramp drivers are the built-in ones. One actor network serves every AV (each acts on its
-own observation, ``share_params=True``); the critic is centralised (MAPPO: it sees every AV's
-observation). The reward is the env's default per-agent reward (docs/spec.md, "Rewards"); an
-absent AV's observation is zeros and its reward 0.
+Every vehicle of the trained kind (``--group av``: the AVs, the default; ``--group mv``: the
+main-road drivers) is an agent of one TorchRL group through ``PettingZooWrapper(use_mask=True)``
+on the fixed roster (``roster="fixed"``); the other vehicles are the built-in drivers (MVs: the
+``idm`` drivers; human ramp drivers: ``ramp-idm``; AVs, when the MVs train: ``--av-policy``).
+One actor network serves the whole group (each acts on its own observation,
+``share_params=True``); the critic is centralised (MAPPO: it sees every agent's observation).
+The reward is the env's default per-agent reward (docs/spec.md, "Rewards"); an absent
+vehicle's observation is zeros and its reward 0.
 
 Run from the repo root with the ``marl`` extra (``pip install -e ".[marl]"``)::
 
@@ -35,12 +38,14 @@ import numpy as np
 
 import merge_marl
 
-GROUP = "av"
+GROUPS = ("av", "mv")
+GROUP = "av"  # the trained kind: set by --group
 
 
-def make_env(scenario: str, duration_s: float, seed: int):
-    """The TorchRL env: the fixed roster's AVs as one group, observations scaled by 1/50
-    (positions and speeds to order one)."""
+def make_env(scenario: str, duration_s: float, seed: int, av_policy: str | None = None):
+    """The TorchRL env: the fixed roster's vehicles of kind ``GROUP`` as one group, observations
+    scaled by 1/50 (positions and speeds to order one); ``av_policy`` drives the AVs when they
+    are not the group."""
     from torchrl.envs import ObservationNorm, RewardSum, TransformedEnv
     from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
@@ -48,7 +53,8 @@ def make_env(scenario: str, duration_s: float, seed: int):
         warnings.filterwarnings("ignore", message="PettingZoo in TorchRL is tested")
         base = PettingZooWrapper(
             env=merge_marl.parallel_env(scenario, roster="fixed", duration_s=duration_s,
-                                        controlled=(GROUP,)),
+                                        controlled=(GROUP,),
+                                        av_policy=None if GROUP == "av" else av_policy),
             use_mask=True, seed=seed)
     return TransformedEnv(base, ObservationNorm(loc=0.0, scale=1.0 / 50.0,
                                                 in_keys=[(GROUP, "observation")],
@@ -104,16 +110,17 @@ def make_modules(env, hidden: int, hold_speed_start: bool = False):
     return actor, critic
 
 
-def evaluate(actor, scenario: str, duration_s: float, seeds: list[int]) -> dict:
-    """Deterministic rollouts (the mean action) on ``seeds``: per episode the AVs' mean return
-    (over the AVs that were on the road), whether anything collided, the share of those AVs
-    that merged."""
+def evaluate(actor, scenario: str, duration_s: float, seeds: list[int],
+             av_policy: str | None = None) -> dict:
+    """Deterministic rollouts (the mean action) on ``seeds``: per episode the group's mean return
+    (over its vehicles that were on the road), whether anything collided, the share of those
+    vehicles that merged (MVs: always; the info's ``merged`` is every ramp vehicle's)."""
     import torch
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     returns, collisions, merged = [], [], []
     for seed in seeds:
-        env = make_env(scenario, duration_s, seed)
+        env = make_env(scenario, duration_s, seed, av_policy)
         with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
             td = env.rollout(100_000, policy=actor, break_when_any_done=True)
         info = td["next", GROUP, "info"]
@@ -139,7 +146,7 @@ def train(args: argparse.Namespace) -> dict:
 
     torch.manual_seed(args.train_seed)
     torch.set_num_threads(1)
-    env = make_env(args.scenario, args.duration_s, args.train_seed)
+    env = make_env(args.scenario, args.duration_s, args.train_seed, args.av_policy)
     actor, critic = make_modules(env, args.hidden, args.hold_speed_start)
     initial = {k: v.clone() for k, v in actor.state_dict().items()}
     collector = Collector(env, actor, frames_per_batch=args.frames_per_batch,
@@ -182,9 +189,10 @@ def train(args: argparse.Namespace) -> dict:
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         torch.save(actor.state_dict(), args.out / "actor.pt")
-    trained = evaluate(actor, args.scenario, args.duration_s, args.eval_seeds)
+    trained = evaluate(actor, args.scenario, args.duration_s, args.eval_seeds, args.av_policy)
     actor.load_state_dict(initial)
-    untrained = evaluate(actor, args.scenario, args.duration_s, args.eval_seeds)
+    untrained = evaluate(actor, args.scenario, args.duration_s, args.eval_seeds,
+                         args.av_policy)
     return {"args": {k: v for k, v in vars(args).items() if k != "out"},
             "versions": {"torch": torch.__version__, "torchrl": torchrl.__version__,
                          "tensordict": tensordict.__version__,
@@ -202,8 +210,9 @@ def plot(result: dict, path: Path) -> None:
     frames = result["args"]["frames_per_batch"] * np.arange(1, len(result["curve"]) + 1)
     ax.plot(frames, result["curve"], marker=".")
     ax.set_xlabel("environment steps")
-    ax.set_ylabel("mean AV episode return")
-    ax.set_title(f"MAPPO, shared AVs, {result['args']['scenario']}")
+    group = result["args"].get("group", "av").upper()
+    ax.set_ylabel(f"mean {group} episode return")
+    ax.set_title(f"MAPPO, shared {group}s, {result['args']['scenario']}")
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -212,6 +221,10 @@ def plot(result: dict, path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--group", choices=GROUPS, default="av",
+                    help="the vehicles that train (one shared policy): the AVs or the MVs")
+    ap.add_argument("--av-policy", default="egt",
+                    help="what drives the AVs when the MVs train (a registered AV policy)")
     ap.add_argument("--scenario", default="inflow-100")
     ap.add_argument("--duration-s", type=float, default=60.0)
     ap.add_argument("--iterations", type=int, default=60)
@@ -227,6 +240,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--eval-seeds", type=int, nargs="+", default=list(range(21450, 21470)))
     ap.add_argument("--out", type=Path, default=Path("results/mappo"))
     args = ap.parse_args(argv)
+    global GROUP
+    GROUP = args.group
     if args.frames_per_batch % args.minibatch:
         ap.error("--frames-per-batch must be a multiple of --minibatch")
     result = train(args)
@@ -235,7 +250,7 @@ def main(argv: list[str] | None = None) -> dict:
     ev = result["eval"]
     print(f"fresh seeds {args.eval_seeds[0]}-{args.eval_seeds[-1]}: trained mean return "
           f"{ev['trained']['mean_return']:.2f} (untrained {ev['untrained']['mean_return']:.2f}),"
-          f" AVs merged {ev['trained']['merged_share']:.0%} "
+          f" merged {ev['trained']['merged_share']:.0%} "
           f"(untrained {ev['untrained']['merged_share']:.0%}), collision episodes "
           f"{ev['trained']['collision_episodes']} (untrained "
           f"{ev['untrained']['collision_episodes']})")
