@@ -59,10 +59,13 @@ def test_torchrl_wrapper_checks_specs_and_rolls_out(scenario):
         assert not first.all() and (ever & ~first.bool()).any()
 
 
-def test_the_mappo_example_trains_and_evaluates_at_a_tiny_budget(tmp_path):
-    """benchmarks/train_mappo_torchrl.py (docs/rl.md's training run) end to end at two
-    iterations of 200 steps: a curve point per iteration, the network moved by the updates,
-    the evaluation of the trained and the untrained network on the same seed, the figure."""
+@pytest.mark.parametrize("group", [[], ["--group", "mv", "--scenario", "inflow-25",
+                                         "--av-policy", "ramp-idm"]])
+def test_the_mappo_example_trains_and_evaluates_at_a_tiny_budget(tmp_path, group):
+    """benchmarks/train_mappo_torchrl.py (docs/rl.md's training runs: the AVs, the MVs) end to
+    end at two iterations of 200 steps: a curve point per iteration, the network moved by the
+    updates, the evaluation of the trained and the untrained network on the same seed, the
+    figure."""
     import importlib.util
     import json
     from pathlib import Path
@@ -73,7 +76,7 @@ def test_the_mappo_example_trains_and_evaluates_at_a_tiny_budget(tmp_path):
     spec.loader.exec_module(module)
     result = module.main(["--iterations", "2", "--frames-per-batch", "200", "--minibatch",
                           "100", "--duration-s", "20", "--eval-seeds", "21450",
-                          "--out", str(tmp_path)])
+                          "--out", str(tmp_path), *group])
     assert len(result["curve"]) == 2
     ev = result["eval"]
     assert ev["trained"]["seeds"] == ev["untrained"]["seeds"] == [21450]
