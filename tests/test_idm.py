@@ -447,3 +447,18 @@ def test_desired_and_equilibrium_gap_agree_with_the_compiled_idm():
             0.0, abs=1e-12)
     # by hand: 10 m/s behind a leader at 8 m/s, T = 1.5 s: 2 + 15 + 20 / (2 sqrt 3) = 22.7735
     assert desired_gap(10.0, 8.0, 1.5) == pytest.approx(22.7735, abs=1e-4)
+
+
+def test_desired_gap_of_one_pair_equals_the_array_path():
+    """The scalar path of ``desired_gap`` (one arrival's entry) gives the array path's bits."""
+    from merge_marl.sim.idm import IDMParams, desired_gap
+
+    rng = np.random.default_rng(0)
+    v, vl, T = rng.uniform(0, 30, 500), rng.uniform(0, 30, 500), rng.uniform(0.5, 3, 500)
+    p = IDMParams(s0=2.5, a_max=1.2, b=1.7)
+    many = desired_gap(v, vl, T, p)
+    one = [desired_gap(float(a), float(b), float(c), p) for a, b, c in zip(v, vl, T, strict=True)]
+    assert all(type(x) is float for x in one)
+    assert np.array_equal(np.array(one), many)
+    # by hand: 2 + 10 * 1.5 + 10 * (10 - 12) / (2 sqrt(1.5 * 2)) = 11.2265 m
+    assert desired_gap(10.0, 12.0, 1.5) == pytest.approx(11.2265, abs=1e-4)

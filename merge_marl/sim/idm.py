@@ -551,6 +551,8 @@ def desired_gap(v, v_leader, T, p: IDMParams = IDMParams()):
     b)))`` at speed ``v`` and leader speed ``v_leader`` (m/s) with time headway ``T`` (s), NumPy
     broadcasting (a float for scalars): the ``s*`` of :func:`_idm`, for code outside the
     compiled kernels (the inflow entry rule)."""
+    if type(v) is float and type(v_leader) is float and type(T) is float:  # one arrival's
+        return float(_desired_gap(v, v - v_leader, T, p.s0, p.a_max, p.b))
     args = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in (v, v_leader, T)))
     flat = [np.ascontiguousarray(x).reshape(-1) for x in args]
     out = np.empty(flat[0].shape[0])

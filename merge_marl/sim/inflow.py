@@ -177,9 +177,15 @@ def mean_headway(demand: InflowDemand) -> float:
 
 # --------------------------------------------------------------------------- capacity
 def _idm_params(params: IDMParams | None) -> IDMParams:
+    return _default_idm_params() if params is None else params
+
+
+@functools.cache
+def _default_idm_params() -> IDMParams:
+    """The default :class:`IDMParams` (frozen: one instance serves every call)."""
     from merge_marl.sim.idm import IDMParams
 
-    return IDMParams() if params is None else params
+    return IDMParams()
 
 
 @functools.lru_cache(maxsize=64)
