@@ -109,3 +109,13 @@ def test_the_envs_one_call_step_equals_its_parts(scenario):
         if w.collided[0] or w.merge_failed[0]:
             break
     assert t > 20
+
+
+def test_scatter_actions_by_hand():
+    """Two agents in slots 3 and 1 of four: accelerations at their slots, lateral speeds four
+    entries on; the other entries untouched (float32 values land exactly)."""
+    from merge_marl.envs.actions import scatter_actions
+
+    buf = np.full(8, -7.0)
+    scatter_actions(buf, np.array([3, 1]), np.array([[0.5, -1.25], [2.0, 0.75]], np.float32))
+    assert buf.tolist() == [-7.0, 2.0, -7.0, 0.5, -7.0, 0.75, -7.0, -1.25]

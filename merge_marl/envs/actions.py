@@ -42,3 +42,15 @@ def clip_actions(values, low, high, out, clipped):  # pragma: no cover - compile
         out[k] = min(max(x, low[k]), high[k])
     return -1, count
 
+
+
+@njit(cache=True)
+def scatter_actions(buf, slots, values):  # pragma: no cover - compiled
+    """Write ``values`` ``(k, 2)`` (``[acceleration, lateral speed]`` per agent) into the flat
+    vector ``buf`` ``(2N,)`` (accelerations per slot, then lateral speeds) at ``slots`` ``(k,)``:
+    ``buf[i] = values[q, 0]``, ``buf[N + i] = values[q, 1]`` for ``i = slots[q]``."""
+    n = buf.shape[0] // 2
+    for q in range(slots.shape[0]):
+        i = slots[q]
+        buf[i] = values[q, 0]
+        buf[n + i] = values[q, 1]

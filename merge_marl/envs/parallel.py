@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import functools
 import math
+import operator
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -21,6 +23,7 @@ from merge_marl.envs.actions import (
     AV_ACTION_LOW,
     MV_ACTION_HIGH,
     MV_ACTION_LOW,
+    scatter_actions,
 )
 from merge_marl.envs.drivers import (
     KINDS,
@@ -55,6 +58,14 @@ def _as_floats(agent: str, action: Any) -> list[float]:
         return np.asarray(action, dtype=np.float64).reshape(-1).tolist()
     except (TypeError, ValueError):
         raise ValueError(f"action for agent {agent!r} is not numeric: {action!r}") from None
+
+
+def _picker(slots: list[int]) -> Callable[[list], tuple]:
+    """A function giving the entries at ``slots`` of a per-slot list, as a tuple (in C for two
+    or more: the per-agent rewards of a step)."""
+    if len(slots) > 1:
+        return operator.itemgetter(*slots)
+    return lambda values: tuple(values[i] for i in slots)
 
 
 def mv_agent(i: int) -> str:
@@ -265,12 +276,11 @@ class MergeParallelEnv(ParallelEnv):
         actions = self._validated_actions(actions)  # raises before any state change
         if self._fixed:
             return self._fixed_step(actions)
-        before = list(self._acting)
+        before, pick = list(self._acting), self._pick  # (the roster may change in _advance)
         _, exited, entered, over = self._advance(actions)
         every = len(self._all_obs) == len(before)  # every observed vehicle is an agent
         obs = self._all_obs if every else {a: self._all_obs[a] for a in before}
-        values, slot = self._reward_buf.tolist(), self._slot
-        rewards = {a: values[slot[a]] for a in before}
+        rewards = dict(zip(before, pick(self._reward_buf.tolist()), strict=True))
         while not over and not self._acting:  # no agent on the road: traffic runs on alone
             _, more_exited, more, over = self._advance(self._validated_actions({}))
             exited += more_exited
@@ -369,6 +379,7 @@ class MergeParallelEnv(ParallelEnv):
         self._live = live
         self._acting = [a for a in live if agent_kind(a) in self.controlled]
         self._agent_set = frozenset(self._acting)
+        self._pick = _picker([self._slot[a] for a in self._acting])
         if not self._fixed:
             self.agents = self._acting
 
@@ -493,14 +504,8 @@ class MergeParallelEnv(ParallelEnv):
         every one is two floats (the common case), else agent by agent (:meth:`_fill`)."""
         agents = self._acting
         if agents is not self._fill_key:  # the roster changed: where each agent's values go
-            n = self.n_slots
-            slots = [self._slot[a] for a in agents]
             self._fill_key, self._fill_fast = agents, True
-            # consecutive slots (every Table II and random episode): two slice writes
-            lo = slots[0] if slots else 0
-            self._fill_span = ((lo, lo + len(slots))
-                               if slots == list(range(lo, lo + len(slots))) else None)
-            self._fill_pos = np.array([p for i in slots for p in (i, n + i)], dtype=np.int64)
+            self._fill_slots = np.array([self._slot[a] for a in agents], dtype=np.int64)
         if self._fill_fast:
             try:
                 values = np.array([actions[a] for a in agents])
@@ -508,13 +513,7 @@ class MergeParallelEnv(ParallelEnv):
                 values = None
             if values is not None and values.shape == (len(agents), 2) and \
                     values.dtype.kind == "f":
-                if self._fill_span is None:
-                    buf[self._fill_pos] = values.reshape(-1)
-                else:
-                    lo, hi = self._fill_span
-                    n = self.n_slots
-                    buf[lo:hi] = values[:, 0]
-                    buf[n + lo:n + hi] = values[:, 1]
+                scatter_actions(buf, self._fill_slots, values)
                 return
             self._fill_fast = False  # (e.g. MVs giving one value: not tried again this roster)
         self._fill(buf, actions, agents)
