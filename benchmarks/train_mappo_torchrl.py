@@ -62,6 +62,42 @@ def make_env(scenario: str, duration_s: float, seed: int, av_policy: str | None 
         RewardSum(in_keys=[(GROUP, "reward")], out_keys=[(GROUP, "episode_reward")]))
 
 
+def _relative_module(group: str):
+    """A fixed first layer (not trained): every neighbour's position becomes its distance to
+    the vehicle (``x - s``, 0 for a neighbour that is absent) and the AV layout's vehicle ids
+    0; the rest of the observation passes as it is. Absolute positions span hundreds of metres
+    (tens after the 1/50 scaling) where the gaps that matter are a few metres: a first layer
+    has to learn the difference of two large inputs, and its tanh saturates on them."""
+    import torch
+
+    from merge_marl.sim.observation import AV_EGO_FIELDS, AV_SLOT_FIELDS, AV_SLOTS, MV_INDEX
+
+    if group == "mv":
+        pairs = [(MV_INDEX[f"{n}_s"], [MV_INDEX[f"{n}_present"]]) for n in
+                 ("leader", "follower", "left_leader", "left_follower", "right_leader",
+                  "right_follower")]
+        pairs.append((MV_INDEX["av_s"], [MV_INDEX["av_signal"], MV_INDEX["av_in_main"]]))
+        ids: list[int] = []
+    else:
+        base, width = len(AV_EGO_FIELDS), len(AV_SLOT_FIELDS)
+        pairs = [(AV_EGO_FIELDS.index("ramp_s"), [AV_EGO_FIELDS.index("ramp_present")])]
+        pairs += [(base + width * k + 2, [base + width * k]) for k in range(AV_SLOTS)]
+        ids = [base + width * k + 1 for k in range(AV_SLOTS)]
+
+    class Relative(torch.nn.Module):
+        def forward(self, x):
+            out = x.clone()
+            own = x[..., 0]  # the vehicle's own position: field 0 of both layouts
+            for value, present in pairs:
+                flag = sum(x[..., i] for i in present).clamp(max=1.0)
+                out[..., value] = (x[..., value] - own) * flag
+            for i in ids:
+                out[..., i] = 0.0
+            return out
+
+    return Relative()
+
+
 def _offset_module(offset):
     """A fixed offset added to the network's output (not trained)."""
     import torch
@@ -77,8 +113,9 @@ def _offset_module(offset):
     return Offset()
 
 
-def make_modules(env, hidden: int, hold_speed_start: bool = False):
-    """The shared actor (TanhNormal inside the action box) and the centralised critic."""
+def make_modules(env, hidden: int, hold_speed_start: bool = False, relative: bool = False):
+    """The shared actor (TanhNormal inside the action box) and the centralised critic;
+    ``relative``: both start with :func:`_relative_module`."""
     import torch
     from tensordict.nn import NormalParamExtractor, TensorDictModule
     from torchrl.modules import MultiAgentMLP, ProbabilisticActor, TanhNormal
@@ -88,7 +125,8 @@ def make_modules(env, hidden: int, hold_speed_start: bool = False):
     act_spec = env.full_action_spec[GROUP, "action"]
     n_act = act_spec.shape[-1]
     low, high = act_spec.space.low[0], act_spec.space.high[0]
-    layers = [MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=2 * n_act,
+    first = [_relative_module(GROUP)] if relative else []
+    layers = [*first, MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=2 * n_act,
                             n_agents=n_agents, centralised=False, share_params=True, depth=2,
                             num_cells=hidden, activation_class=torch.nn.Tanh)]
     if hold_speed_start:  # the squashed mean starts at acceleration 0, lateral speed 0
@@ -102,11 +140,12 @@ def make_modules(env, hidden: int, hold_speed_start: bool = False):
         out_keys=[(GROUP, "action")], distribution_class=TanhNormal,
         distribution_kwargs={"low": low, "high": high},
         return_log_prob=True, log_prob_key=(GROUP, "sample_log_prob"))
-    critic = TensorDictModule(
-        MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=1, n_agents=n_agents,
-                      centralised=True, share_params=True, depth=2, num_cells=hidden,
-                      activation_class=torch.nn.Tanh),
-        in_keys=[(GROUP, "observation")], out_keys=[(GROUP, "state_value")])
+    value_net = MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=1, n_agents=n_agents,
+                              centralised=True, share_params=True, depth=2, num_cells=hidden,
+                              activation_class=torch.nn.Tanh)
+    critic = TensorDictModule(torch.nn.Sequential(*first, value_net) if first else value_net,
+                              in_keys=[(GROUP, "observation")],
+                              out_keys=[(GROUP, "state_value")])
     return actor, critic
 
 
@@ -147,7 +186,8 @@ def train(args: argparse.Namespace) -> dict:
     torch.manual_seed(args.train_seed)
     torch.set_num_threads(1)
     env = make_env(args.scenario, args.duration_s, args.train_seed, args.av_policy)
-    actor, critic = make_modules(env, args.hidden, args.hold_speed_start)
+    actor, critic = make_modules(env, args.hidden, args.hold_speed_start,
+                                 args.relative_features)
     initial = {k: v.clone() for k, v in actor.state_dict().items()}
     collector = Collector(env, actor, frames_per_batch=args.frames_per_batch,
                                   total_frames=args.frames_per_batch * args.iterations,
@@ -236,6 +276,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--hold-speed-start", action="store_true",
                     help="offset the actor so that its mean action starts at acceleration 0 "
                          "(the box's centre brakes at -1.5 m/s^2)")
+    ap.add_argument("--relative-features", action="store_true",
+                    help="a fixed first layer: neighbours' positions relative to the vehicle, "
+                         "the AV layout's ids zeroed")
     ap.add_argument("--train-seed", type=int, default=910000)
     ap.add_argument("--eval-seeds", type=int, nargs="+", default=list(range(21450, 21470)))
     ap.add_argument("--out", type=Path, default=Path("results/mappo"))
