@@ -32,6 +32,7 @@ import numpy as np
 from env_speed import _timed, bench_highway, bench_pettingzoo_traffic, bench_vector
 
 import merge_marl
+from merge_marl.eval.files import write_atomic
 from merge_marl.sim import road
 
 #: the random family on two lanes (``--lanes`` other than 2 overrides its ``n_lanes``)
@@ -131,9 +132,8 @@ def main(argv: list[str] | None = None) -> dict:
               f"{r['x_numpy_idm']:>13.2f}")
     result = {"benchmark": "multilane_speed", "version": merge_marl.__version__,
               "lanes": lanes, "seconds": args.seconds, "repeats": args.repeats, "rows": rows}
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2))
+    if args.json:  # atomically: never a half-written result
+        write_atomic(args.json, json.dumps(result, indent=2).encode())
     return result
 
 

@@ -30,6 +30,7 @@ from env_speed import AV_ACTION, MV_ACTION
 
 import merge_marl
 import merge_marl.envs.parallel as parallel_module
+from merge_marl.eval.files import write_atomic
 
 PARTS = ("actions", "env_step", "observe", "infos")
 
@@ -114,9 +115,8 @@ def main(argv: list[str] | None = None) -> dict:
     result = {"benchmark": "step_breakdown", "scenario": args.scenario,
               "agents_per_step": statistics.median(agents), "step_us": step_us,
               "caller_dict_us": caller, "parts_us": row}
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2))
+    if args.json:  # atomically: never a half-written result
+        write_atomic(args.json, json.dumps(result, indent=2).encode())
     return result
 
 

@@ -29,6 +29,7 @@ from pathlib import Path
 from env_speed import _timed, bench_pettingzoo
 
 import merge_marl
+from merge_marl.eval.files import write_atomic
 from merge_marl.sim import road
 
 #: the road (m): a run of a few seconds at tens of thousands of steps per second covers
@@ -136,9 +137,8 @@ def main(argv: list[str] | None = None) -> dict:
     result = {"benchmark": "sumo_speed", "version": merge_marl.__version__,
               "seconds": args.seconds, "repeats": args.repeats, "rows": rows,
               "x_libsumo": ratio}
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2))
+    if args.json:  # atomically: never a half-written result
+        write_atomic(args.json, json.dumps(result, indent=2).encode())
     return result
 
 

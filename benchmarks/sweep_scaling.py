@@ -27,6 +27,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from merge_marl.eval.files import write_atomic
+
 POLICIES = ["egt", "ne-mpc", "se-mpc", "pgame"]
 
 
@@ -87,9 +89,8 @@ def main(argv: list[str] | None = None) -> dict:
               f"{episodes:>10.1f}{r['speedup']:>9.2f}x")
     result = {"benchmark": "sweep_scaling", "seeds": args.seeds, "workers": args.workers,
               "repeats": args.repeats, "rows": rows}
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2))
+    if args.json:  # atomically: never a half-written result
+        write_atomic(args.json, json.dumps(result, indent=2).encode())
     return result
 
 
