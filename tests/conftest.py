@@ -1,11 +1,19 @@
-"""Shared test set-up: headless matplotlib, no windows; the compiled kernels' disk cache warmed
-once before the workers start; the acceptance tests' observed rates."""
+"""Shared test set-up: headless matplotlib, no windows; deterministic property tests; the compiled
+kernels' disk cache warmed once before the workers start; the acceptance tests' observed
+rates."""
 
 import os
 
 import pytest
+from hypothesis import settings
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+# Property tests draw the same examples on every run (same seed, same result: a CI run cannot
+# fail on an input the previous one never tried); HYPOTHESIS_PROFILE=explore searches anew.
+settings.register_profile("deterministic", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
 
 
 def _warm_compiled_kernels() -> None:

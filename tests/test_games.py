@@ -330,10 +330,12 @@ def test_mv_yield_threshold_is_the_interval_the_estimator_relies_on(state):
 
     * the threshold is the spec's root, and the decision is the spec's at every style;
     * the orientation (Yield below) holds wherever yielding asks at most 0.5 m/s^2 of mean
-      deceleration. Where it asks more, the comfort term can outweigh the time lost and the
-      orientation flips (conservative drivers accelerate): e.g. ``d_av = 0``, 5.5 m/s against
-      ``d_mv = 7.4 m`` at 12.7 m/s (threshold 0.65, Yield *above* it). The estimator's reading
-      is wrong there (docs/spec.md section 7, "Online style estimation")."""
+      deceleration and the MV's leader arrives strictly before the AV. Where yielding asks more,
+      the comfort term can outweigh the time lost and the orientation flips (conservative
+      drivers accelerate): e.g. ``d_av = 0``, 5.5 m/s against ``d_mv = 7.4 m`` at 12.7 m/s
+      (threshold 0.65, Yield *above* it). Where the leader arrives together with the AV (a tie,
+      ``t_lead`` equal to the AV's arrival time) it can flip too (pinned below). The
+      estimator's reading is wrong there (docs/spec.md section 7, "Online style estimation")."""
     d_av, v_av, d_mv, v_mv, t_lead = state
     own_av, own_mv = d_av / max(v_av, 0.1), d_mv / max(v_mv, 0.1)
     assume(own_av < own_mv and t_lead <= own_av)
@@ -344,7 +346,7 @@ def test_mv_yield_threshold_is_the_interval_the_estimator_relies_on(state):
         return
     assert thr == pytest.approx(spec, rel=1e-9, abs=1e-12)
     t_yield = max(own_av + games.SAFE_HEADWAY, own_mv, games.T_MIN)
-    gentle = abs(games.mean_acceleration(d_mv, v_mv, t_yield)) <= 0.5
+    gentle = abs(games.mean_acceleration(d_mv, v_mv, t_yield)) <= 0.5 and t_lead < own_av
     eps = 1e-6 * max(1.0, abs(thr))
     for omega in np.linspace(0.0, 1.0, 21):
         if abs(omega - thr) > eps:
@@ -353,6 +355,19 @@ def test_mv_yield_threshold_is_the_interval_the_estimator_relies_on(state):
                                             t_lead=t_lead) is spec_yields
             if gentle:
                 assert spec_yields is bool(omega < thr), (omega, thr)
+
+
+def test_the_estimators_orientation_flips_when_the_leader_ties_with_the_av():
+    """A known limit, not a target (found by the property test above): the AV standing at the
+    conflict point (``d_av = 0``, ``v_av = 0``: it arrives now) and the MV's leader arriving at
+    the same instant (``t_lead = 0``). Yielding is gentle (-0.33 m/s^2 of mean deceleration
+    over the 1.5 s headway), yet the threshold, 2.17, lies above every style while the MV
+    accelerates at every style: Yield would be *below* it."""
+    args = (0.0, 0.0, 9.0, 6.25)
+    thr = games.mv_yield_threshold(*args, t_lead=0.0)
+    assert thr == pytest.approx(oracles.spec_mv_yield_threshold(*args, 0.0)) and thr > 1.0
+    assert not any(games.mv_yields_to_merge(*args, omega, t_lead=0.0)
+                   for omega in (0.0, 0.5, 1.0))
 
 
 def test_the_estimators_orientation_flips_when_yielding_is_harsh():
