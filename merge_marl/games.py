@@ -68,8 +68,10 @@ def game_distances(s_av, v_av, s_mv, v_mv):
             np.maximum(v_mv, V_MIN))
 
 
+@njit(cache=True)
 def mean_acceleration(d, v, t):
-    """``a = 2 (d - v t) / t^2`` (m/s^2): constant acceleration covering ``d`` m in ``t`` s."""
+    """``a = 2 (d - v t) / t^2`` (m/s^2): constant acceleration covering ``d`` m in ``t`` s
+    from ``v`` m/s (compiled: the game, the MV driver and the planners' rollout call it)."""
     return 2.0 * (d - v * t) / (t * t)
 
 
@@ -92,9 +94,9 @@ def mv_best_response_yields(d_av, v_av, d_mv, v_mv, omega_mv, t_lead, T, t_min):
     without building the bimatrix (the MV driver model calls it every step). Ties go to
     Accelerate (the MV keeps its right of way). The one home of the MV's decision."""
     t = _strategy_times(d_av, v_av, d_mv, v_mv, t_lead, T, t_min)
-    a_av_merge = 2.0 * (d_av - v_av * t[1]) / (t[1] * t[1])
-    a_y = 2.0 * (d_mv - v_mv * t[2]) / (t[2] * t[2])
-    a_a = 2.0 * (d_mv - v_mv * t[3]) / (t[3] * t[3])
+    a_av_merge = mean_acceleration(d_av, v_av, t[1])
+    a_y = mean_acceleration(d_mv, v_mv, t[2])
+    a_a = mean_acceleration(d_mv, v_mv, t[3])
     cost_yield = omega_mv * t[2] + (1 - omega_mv) * (a_y * a_y)
     cost_accel = omega_mv * t[3] + (1 - omega_mv) * (a_a * a_a) + abs(a_av_merge + a_a)
     return cost_yield < cost_accel
@@ -113,10 +115,8 @@ def _game_row(d_av, v_av, d_mv, v_mv, w_av, w_mv, t_lead, T, t_min, times, U, V,
     Accelerate arrival times (s) and ``U``, ``V`` ``(., 4)`` = cells (Y,Y), (Y,A), (M,Y), (M,A)
     of the AV's and the MV's payoffs."""
     t = _strategy_times(d_av, v_av, d_mv, v_mv, t_lead, T, t_min)
-    a = (2.0 * (d_av - v_av * t[0]) / (t[0] * t[0]),
-         2.0 * (d_av - v_av * t[1]) / (t[1] * t[1]),
-         2.0 * (d_mv - v_mv * t[2]) / (t[2] * t[2]),
-         2.0 * (d_mv - v_mv * t[3]) / (t[3] * t[3]))
+    a = (mean_acceleration(d_av, v_av, t[0]), mean_acceleration(d_av, v_av, t[1]),
+         mean_acceleration(d_mv, v_mv, t[2]), mean_acceleration(d_mv, v_mv, t[3]))
     for k in range(4):
         times[i, k] = t[k]
     for av in range(2):          # 0 Yield, 1 Merge

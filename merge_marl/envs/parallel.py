@@ -241,10 +241,8 @@ class MergeParallelEnv(ParallelEnv):
         self._status = (False, False, 0)  # (collided, merge_failed, step) after the last step
         self._observations = observer(w)
         self._roster_key: list[str] | None = None
-        self._fill_key: list[str] | None = None
         self._drivers: dict[str, Any] = {}
-        self._clipped = dict.fromkeys(self.possible_agents, 0)
-        self._ever_clipped: set[str] = set()  # the agents whose count is not 0
+        self._clipped: dict[str, int] = {}  # agent -> clipped steps (only those with any)
         self.av_decision = {}
         if self.inflow:
             self._start_inflow()
@@ -351,8 +349,7 @@ class MergeParallelEnv(ParallelEnv):
             for agent in self._acting:
                 i = self._slot[agent]
                 if flags[i] or flags[n + i]:
-                    self._clipped[agent] += 1
-                    self._ever_clipped.add(agent)
+                    self._clipped[agent] = self._clipped.get(agent, 0) + 1
         self._status = (collided, failed, step)
         stepped = self._live
         exited, entered = [], []
@@ -379,7 +376,11 @@ class MergeParallelEnv(ParallelEnv):
         self._live = live
         self._acting = [a for a in live if agent_kind(a) in self.controlled]
         self._agent_set = frozenset(self._acting)
-        self._pick = _picker([self._slot[a] for a in self._acting])
+        # per roster: where each agent's action goes and its reward comes from
+        slots = [self._slot[a] for a in self._acting]
+        self._pick = _picker(slots)
+        self._fill_slots = np.array(slots, dtype=np.int64)
+        self._fill_fast = True  # (see _fill_agents)
         if not self._fixed:
             self.agents = self._acting
 
@@ -503,9 +504,6 @@ class MergeParallelEnv(ParallelEnv):
         """Write the acting agents' actions into the flat action vector: in one conversion when
         every one is two floats (the common case), else agent by agent (:meth:`_fill`)."""
         agents = self._acting
-        if agents is not self._fill_key:  # the roster changed: where each agent's values go
-            self._fill_key, self._fill_fast = agents, True
-            self._fill_slots = np.array([self._slot[a] for a in agents], dtype=np.int64)
         if self._fill_fast:
             try:
                 values = np.array([actions[a] for a in agents])
@@ -552,7 +550,7 @@ class MergeParallelEnv(ParallelEnv):
             kinds = [int(self._kind[i]) for i in slots]
             mvs = [(a, i) for a, i, k in zip(vehicles, slots, kinds, strict=True) if k == KIND_MV]
             ramp = [a for a, k in zip(vehicles, kinds, strict=True) if k != KIND_MV]
-            egos = np.array([[self._slot[a] for a in ramp]], dtype=np.int64).reshape(1, -1)
+            egos = np.array([[self._slot[a] for a in ramp]], dtype=np.int64)
             self._roster_key, self._roster = vehicles, (mvs, ramp, egos)
         mvs, ramp, egos = self._roster
         obs: dict[str, np.ndarray] = {}
@@ -589,9 +587,9 @@ class MergeParallelEnv(ParallelEnv):
             for a, info in out.items():  # in the step it leaves
                 if not on[slot[a]]:
                     info["active"] = False
-        for a in self._ever_clipped:
+        for a, count in self._clipped.items():
             if a in out:
-                out[a]["clipped"] = self._clipped[a]
+                out[a]["clipped"] = count
         # the ramp agents reported: the fixed roster's (every one), or observed ones
         for a in self._ramp_agents if self._fixed else self._roster[1]:
             info = out.get(a)

@@ -45,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from merge_marl.games import conflict_point
+from merge_marl.games import conflict_point, mean_acceleration
 from merge_marl.sim import road
 from merge_marl.sim.idm import IDMParams, _idm, param_vector
 
@@ -176,6 +176,19 @@ _ROLLOUT_CONSTANTS = np.array([AV_A_MIN, AV_A_MAX, road.A_MIN, road.A_MAX, road.
 
 
 @njit(cache=True)
+def _yielding(x, v, x_opp, v_opp, point, yield_margin, behind_opp):
+    """The acceleration (m/s^2) of a yielding vehicle at ``x`` (m) and ``v`` (m/s) against its
+    opponent at ``x_opp``, ``v_opp``: ``behind_opp``, its IDM acceleration behind the opponent
+    as a virtual leader; with the opponent still behind it, the mean acceleration that brings it
+    to the conflict ``point`` ``yield_margin`` s after the opponent (at least 0.5 s ahead), kept
+    between ``behind_opp`` and 0."""
+    if x_opp >= x:
+        return behind_opp
+    t = max((point - x_opp) / max(v_opp, 0.1) + yield_margin, 0.5)
+    return min(max(mean_acceleration(point - x, v, t), behind_opp), 0.0)
+
+
+@njit(cache=True)
 def _rollout(av_s, av_v, mv_s, mv_v, leader_s, leader_v, has_leader, v_des, boost, av_hw,
              mv_hw, yield_margin, mv_v0, point, av_prm, mv_prm, consts, traj_x, traj_v):
     """The four cells' forward Euler (module docstring) into ``traj_x``/``traj_v`` ``(steps +
@@ -214,19 +227,13 @@ def _rollout(av_s, av_v, mv_s, mv_v, leader_s, leader_v, has_leader, v_des, boos
                 if i == 0:  # the AV yields
                     i1 = _idm(va, xm - xa - length, va - vm, True, av_hw, a_s0, a_amax, a_b,
                               a_delta, v_des, a_min_gap)
-                    t_av = max((point - xm) / max(vm, 0.1) + yield_margin, 0.5)
-                    virt = min(max(2.0 * (point - xa - va * t_av) / (t_av * t_av), i1), 0.0) \
-                        if xm < xa else i1
-                    ua = min(i0, virt)
+                    ua = min(i0, _yielding(xa, va, xm, vm, point, yield_margin, i1))
                 ua = min(max(ua, consts[0]), consts[1])
                 um = min(i2, m_amax)
                 if j == 0:  # the MV yields
                     i3 = _idm(vm, xa - xm - length, vm - va, True, mv_hw, m_s0, m_amax, m_b,
                               m_delta, mv_v0, m_min_gap)
-                    t_mv = max((point - xa) / max(va, 0.1) + yield_margin, 0.5)
-                    virt = min(max(2.0 * (point - xm - vm * t_mv) / (t_mv * t_mv), i3), 0.0) \
-                        if xa < xm else i3
-                    um = min(i2, virt)
+                    um = min(i2, _yielding(xm, vm, xa, va, point, yield_margin, i3))
                 um = min(max(um, consts[2]), consts[3])
                 xa, xm, xl = xa + va * ts, xm + vm * ts, xl + leader_v * ts
                 va = max(va + ua * ts, 0.0)

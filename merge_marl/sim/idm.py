@@ -313,7 +313,7 @@ def _planned_yield(s, v, av_s, av_v, av_a, x_arrive, t_arrive, hw, s0, a_max, b,
         u = max(av_v, 0.0)
         travel = u * u / (-2.0 * av_a) if u + av_a * t <= 0.0 else u * t + 0.5 * av_a * t * t
         x_then = min(x_then, av_s + travel)
-    a_plan = 2.0 * (x_then - length - s_star - s - v * t) / (t * t)
+    a_plan = games.mean_acceleration(x_then - length - s_star - s, v, t)
     return min(max(a_plan, -yield_decel), a_max)
 
 
@@ -430,7 +430,7 @@ def reactive_idm(obs, headway, omega, prm, game, accel, reactive, yielding, last
                     # the MV eases off to reach the conflict point T after the AV (the paper's
                     # mean-acceleration law), never braking harder than IDM would
                     t_after = max(t_av + T, t_min)
-                    law = 2.0 * (d_mv - vm * t_after) / (t_after * t_after)
+                    law = games.mean_acceleration(d_mv, vm, t_after)
                     a_virtual = max(min(max(law, a_virtual), 0.0), -ease_decel)
                 else:
                     a_virtual = _acc_blend(a_virtual, v, av_v, o[13], av_gap, a_max, b,

@@ -274,17 +274,21 @@ def step(s, v, a, y, vy, active, ramp, merged, merge_step, forced_stop, exited, 
 
 
 @njit(cache=True, inline="always")
-def _neighbour_fields(out, k, s, v, a, b, j):
-    """Write [present, s, v, a] of vehicle ``j`` of row ``b`` (-1: zeros) at ``out[k:k+4]``
-    (without a branch on ``j``: whether a neighbour exists is data the CPU cannot predict, and
-    selects cost a third less than the mispredicted jumps)."""
+def _neighbour_values(s, v, a, b, j):
+    """[present, s, v, a] of vehicle ``j`` of row ``b`` (-1: zeros), without a branch on ``j``:
+    whether a neighbour exists is data the CPU cannot predict, and selects cost a third less
+    than the mispredicted jumps."""
     present = j >= 0
     jj = j if present else 0
     sj, vj, aj = s[b, jj], v[b, jj], a[b, jj]
-    out[k] = 1.0 if present else 0.0
-    out[k + 1] = sj if present else 0.0
-    out[k + 2] = vj if present else 0.0
-    out[k + 3] = aj if present else 0.0
+    return (1.0 if present else 0.0, sj if present else 0.0, vj if present else 0.0,
+            aj if present else 0.0)
+
+
+@njit(cache=True, inline="always")
+def _neighbour_fields(out, k, s, v, a, b, j):
+    """Write :func:`_neighbour_values` of vehicle ``j`` of row ``b`` at ``out[k:k+4]``."""
+    out[k], out[k + 1], out[k + 2], out[k + 3] = _neighbour_values(s, v, a, b, j)
 
 
 @njit(cache=True, inline="always")
@@ -354,15 +358,10 @@ def _ramp_candidates(active, ramp, b, out):
 @njit(cache=True, inline="always")
 def _put_neighbour(out, b, i, k, s, v, a, j):
     """Write [present, s, v, a] of vehicle ``j`` of row ``b`` (-1: zeros) at ``out[b, i, k:k+4]``
-    (indexing ``out`` directly: a view per vehicle costs more than the whole observation; no
-    branch on ``j``, as in :func:`_neighbour_fields`)."""
-    present = j >= 0
-    jj = j if present else 0
-    sj, vj, aj = s[b, jj], v[b, jj], a[b, jj]
-    out[b, i, k] = 1.0 if present else 0.0
-    out[b, i, k + 1] = sj if present else 0.0
-    out[b, i, k + 2] = vj if present else 0.0
-    out[b, i, k + 3] = aj if present else 0.0
+    (:func:`_neighbour_values`; indexing ``out`` directly: a view per vehicle costs more than
+    the whole observation)."""
+    out[b, i, k], out[b, i, k + 1], out[b, i, k + 2], out[b, i, k + 3] = \
+        _neighbour_values(s, v, a, b, j)
 
 
 @njit(cache=True, inline="always")
