@@ -67,7 +67,10 @@ key raises `ValueError` naming the agent, before any state changes.
 (`merge_marl.sim.rewards`): `0.1 * min(v, 15 m/s) * Ts` (progress, per m, capped at 15 m/s)
 `- 0.01 * jerk^2 * Ts` (jerk in m/s^3), `-10` to each vehicle involved in a collision, and for
 a ramp vehicle (each AV: the first release's AV reward, per AV) `+5` on merging and `-10` on a
-merge failure or a forced stop.
+merge failure or a forced stop. With `reward="social"` each ramp vehicle also pays for the MVs
+it affects (those whose observation's "AV" fields describe it: with one AV, every MV on the
+road): `0.1 * min(a, 0)^2 * Ts + 0.01 * jerk^2 * Ts` per MV and `2` per hard-braking event
+(below -3 m/s^2) an MV starts (docs/spec.md section 5).
 
 **Infos**, every value a number (bool or int): `collision`, `merge_failed` (episode events
 so far), `merged` (a ramp vehicle: its own merge; an MV: every ramp vehicle so far has
@@ -86,7 +89,8 @@ agent's index in `possible_agents` when created.
 ```python
 merge_v3.parallel_env(scenario="S1", max_cycles=None, render_mode=None,
                       controlled=("av", "mv", "hv"), av_policy=None, mv_policy="idm",
-                      mv_kwargs=None, hv_policy="ramp-idm", roster="dynamic", **overrides)
+                      mv_kwargs=None, hv_policy="ramp-idm", roster="dynamic",
+                      reward="default", social_weights=None, **overrides)
 ```
 
 * `scenario`: a preset name (`"S1"`, `"S2"`, `"S3"`: the paper's Table II; `"random"`: a
@@ -113,6 +117,9 @@ merge_v3.parallel_env(scenario="S1", max_cycles=None, render_mode=None,
   BenchMARL: an absent vehicle has a zero observation, reward 0, `infos[agent]["active"] ==
   False` and its action ignored; nobody terminates before the episode ends; docs/spec.md
   section 5).
+* `reward`: `"default"` (above) or `"social"` (the default reward plus the social terms of
+  each ramp vehicle); `social_weights`: a mapping of `decel` (default 0.1), `jerk` (0.01) and
+  `hard_braking` (2.0), each `>= 0`, overriding the social terms' weights.
 * `**overrides`: scenario fields replaced for this env, validated like the rest, e.g.
   `duration_s=20`, `conv_length=80`, `mv_headway_mean=1.0` (one number: every MV), `n_av=2`,
   `av_share=0.5`, `n_lanes=2` (Table II: `mv_lanes`, each MV's starting lane). The fields `reaction_delay` (s, a whole number of steps, default 0.5),
@@ -150,7 +157,7 @@ merge_v3.parallel_env(scenario="S1", max_cycles=None, render_mode=None,
   gone; `merge_marl.decode(agent, obs)` gives it): every info value is a number, which RL
   libraries that turn infos into tensors need (TorchRL); infos gain `active`; the argument
   `roster="fixed"` keeps every possible agent for the whole episode. Trajectories are
-  unchanged.
+  unchanged. The argument `reward="social"` (the default reward is unchanged).
 
 * v2 (merge-marl 0.2, second release, mixed autonomy): several AVs and human ramp drivers. The AV observation grows from 56 to
   60 floats (fields 6-9: the ramp vehicle that concerns it, its ramp leader before its merge

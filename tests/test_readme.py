@@ -162,6 +162,13 @@ def check_torchrl(ns, lines, cwd):
     assert on_road == ns["rollout"]["next", "mv", "info", "active"][-1].sum().item() > 0
 
 
+def check_social_reward(ns, lines, cwd):
+    default, social = (float(x) for x in _match(rf"{FLOAT} {FLOAT}", lines[0]).groups())
+    assert default == round(ns["default"], 3) and social == round(ns["social"], 3)
+    assert social < default - 1.0  # this seed's MVs brake hard for the AV: it pays for it
+    assert ns["social_env"].world.s.tobytes() == ns["default_env"].world.s.tobytes()
+
+
 #: ``snippet of the block's code -> checker(namespace, stdout lines, working directory)``
 def check_lanes(ns, lines, cwd):
     assert lines[0] == "1"  # the MV agent reached lane 1
@@ -182,6 +189,7 @@ CHECKS: dict[str, Callable] = {
     '"inflow-33", controlled=("av",)': check_inflow_avs,
     'parallel_env("S1", n_lanes=2': check_lanes,
     "PettingZooWrapper(env=merge_marl": check_torchrl,
+    'reward="social")': check_social_reward,
 }
 
 

@@ -57,17 +57,21 @@ def test_row_rewards_by_hand():
 
 
 
-@pytest.mark.parametrize("scenario", ["S1", "inflow2-25"])
-def test_the_envs_one_call_step_equals_its_parts(scenario):
-    """The PettingZoo env's one-call step (``env_step``) against its three parts called
-    separately (``clip_actions``, ``World.step``, then ``row_rewards`` from copies of the state
-    before), on random actions, some outside the box, along real episodes: every state array,
-    clipped value, flag and reward equal; a NaN action changes nothing."""
+@pytest.mark.parametrize(("scenario", "reward"), [("S1", "default"), ("inflow2-25", "default"),
+                                                ("inflow2-25", "social")])
+def test_the_envs_one_call_step_equals_its_parts(scenario, reward):
+    """The PettingZoo env's one-call step (``env_step``) against its parts called separately
+    (``clip_actions``, ``World.step``, then ``row_rewards`` and, for the social reward,
+    ``add_social_terms``, from copies of the state before), on random actions, some outside the
+    box, along real episodes: every state array, clipped value, flag and reward equal; a NaN
+    action changes nothing."""
     import copy
 
     from merge_marl.envs.actions import clip_actions
     from merge_marl.envs.step_kernel import env_step
-    from merge_marl.sim.rewards import row_rewards
+    from merge_marl.sim.rewards import add_social_terms, reward_vector, row_rewards
+
+    social = reward_vector(reward, None)
 
     env = merge_marl.parallel_env(scenario)
     env.reset(seed=5)
@@ -90,9 +94,13 @@ def test_the_envs_one_call_step_equals_its_parts(scenario):
         row_rewards(ref.v[0], ref.a[0], a0, ref.crashed[0], ref.ramp[0], ref.merged[0], m0,
                     ref.forced_stop[0], f0, ref.s[0], float(ref.conv_length[0]),
                     bool(ref.merge_failed[0]) and not failed0, expected)
+        cands = np.zeros(n, dtype=np.int64)
+        if social.size:
+            add_social_terms(ref.s, ref.v, ref.a, a0, ref.y, ref.active, ref.ramp, ref.merged,
+                             ref.n_lanes, 0, social, cands, expected)
         out, flags, got = np.empty(2 * n), np.empty(2 * n, bool), np.empty(n)
         status = env_step(*w.step_arrays(), values, low, high, flags, out, out[None, :n],
-                          out[None, n:], *scratch, got)
+                          out[None, n:], *scratch, got, social, cands)
         assert status == (first, n_clipped, status[2], bool(ref.collided[0]),
                           bool(ref.merge_failed[0]), int(ref.step_count[0]))
         assert np.array_equal(out, ref_out) and np.array_equal(flags, ref_flags)
@@ -103,7 +111,7 @@ def test_the_envs_one_call_step_equals_its_parts(scenario):
             values[n + 1] = np.nan
             before = copy.deepcopy(w)
             assert env_step(*w.step_arrays(), values, low, high, flags, out, out[None, :n],
-                            out[None, n:], *scratch, got)[0] == n + 1
+                            out[None, n:], *scratch, got, social, cands)[0] == n + 1
             for now, then in zip(w.step_arrays(), before.step_arrays(), strict=True):
                 assert np.array_equal(now, then)
         if w.collided[0] or w.merge_failed[0]:

@@ -42,7 +42,7 @@ exactly like ``av_env().reset(seed=k + i)`` followed by ``reset()`` calls.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import gymnasium
@@ -68,7 +68,7 @@ from merge_marl.sim.observation import (
     av_observations,
     mv_observations,
 )
-from merge_marl.sim.rewards import vehicle_reward
+from merge_marl.sim.rewards import add_social_terms, reward_vector, vehicle_reward
 from merge_marl.sim.scenario import AnyScenario, ScenarioInstance, get_scenario, is_inflow
 from merge_marl.sim.world import World
 
@@ -147,7 +147,7 @@ class MergeAVEnv(gymnasium.Env):
 def av_env(scenario: str | AnyScenario | dict = "S1",
            mv_policy: str | Callable[..., Policy] = "idm", **kwargs: Any) -> MergeAVEnv:
     """The single-agent Gymnasium env (:class:`MergeAVEnv`); ``kwargs``: ``max_cycles``,
-    ``render_mode``, ``mv_kwargs`` and scenario field overrides."""
+    ``render_mode``, ``mv_kwargs``, ``reward``, ``social_weights`` and scenario field overrides."""
     return MergeAVEnv(scenario, mv_policy=mv_policy, **kwargs)
 
 
@@ -212,19 +212,26 @@ def _unpack_kernel(per_mv, per_av, lo, hi, mv_rows, av_rows, out):  # pragma: no
 # not cached on disk: it inlines merge_marl.sim.rewards.vehicle_reward, and Numba's cache does not
 # notice a change in a function from another module
 @njit(cache=False)
-def _outcome_kernel(v, a, a_before, merged_before, merged, crashed, collided,
-                    merge_failed, step_count, horizon, resetting, reward, terminated,
+def _outcome_kernel(s, v, a, y, active, ramp, merged_all, n_lanes, a_before, merged_before,
+                    merged, crashed, collided, merge_failed, step_count, horizon, resetting,
+                    social, cands, scratch, reward, terminated,
                     truncated):  # pragma: no cover - compiled
-    """The PettingZoo env's AV reward and episode flags per row, in its order of operations;
-    rows ``resetting`` (NEXT_STEP autoreset) get reward 0 and no flags."""
+    """The PettingZoo env's AV reward and episode flags per row, in its order of operations
+    (the social terms, with a non-empty ``social``, added after the default reward as there;
+    ``a_before`` ``(B, N)``, ``cands`` and ``scratch`` ``(N,)``); rows ``resetting``
+    (NEXT_STEP autoreset) get reward 0 and no flags."""
     for b in range(v.shape[0]):
         if resetting[b]:
             reward[b] = 0.0
             terminated[b] = False
             truncated[b] = False
             continue
-        reward[b] = vehicle_reward(v[b, 0], a[b, 0], a_before[b], crashed[b, 0],
-                                   merged[b] and not merged_before[b], merge_failed[b])
+        scratch[0] = vehicle_reward(v[b, 0], a[b, 0], a_before[b, 0], crashed[b, 0],
+                                    merged[b] and not merged_before[b], merge_failed[b])
+        if social.shape[0] > 0:
+            add_social_terms(s, v, a, a_before[b], y, active, ramp, merged_all, n_lanes, b,
+                             social, cands, scratch)
+        reward[b] = scratch[0]
         term = collided[b] or merge_failed[b]
         terminated[b] = term
         truncated[b] = (not term) and step_count[b] >= horizon[b]
@@ -259,6 +266,7 @@ class MergeVectorEnv(VectorEnv):
                  max_cycles: int = 300, mv_kwargs: dict[str, Any] | None = None,
                  mv_policy: str = "idm",
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                 reward: str = "default", social_weights: Mapping[str, float] | None = None,
                  **overrides: Any) -> None:
         """``num_envs`` sub-envs of ``scenario`` (with field ``overrides``); ``max_cycles``
         caps an episode's steps; ``mv_kwargs`` are the IDM MVs' keyword arguments
@@ -266,7 +274,8 @@ class MergeVectorEnv(VectorEnv):
         IDM parameter overrides; the headway always comes from the scenario instance).
         ``mv_policy`` must be ``"idm"``: the batched path is the IDM's (use :func:`av_env` for
         any other registered MV policy). ``autoreset_mode``: ``NEXT_STEP`` (default) or
-        ``SAME_STEP`` (module docstring)."""
+        ``SAME_STEP`` (module docstring). ``reward`` and ``social_weights``: the AV's reward,
+        as for :class:`merge_marl.envs.parallel.MergeParallelEnv`."""
         modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
         names = {k: m for m in modes for k in (m, m.value, m.name.lower())}
         mode = names.get(autoreset_mode) if isinstance(autoreset_mode, str | AutoresetMode) \
@@ -303,6 +312,10 @@ class MergeVectorEnv(VectorEnv):
         self.num_envs = int(num_envs)
         self.max_cycles = max_cycles
         self.n_slots = 1 + int(self.scenario.n_mv_max)
+        self.reward = reward
+        self._social = reward_vector(reward, social_weights)
+        self._cands = np.zeros(self.n_slots, dtype=np.int64)
+        self._scratch = np.zeros(self.n_slots)
         self.single_observation_space, self.single_action_space = _single_spaces()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -423,7 +436,7 @@ class MergeVectorEnv(VectorEnv):
                     _unpack_kernel(per_mv, per_av, lo, hi, _MV_ROWS, _AV_ROWS, obs64)
                     applied = self._drivers.step(obs64.transpose(1, 2, 0), lo, hi)
                     accel[lo:hi, 1:] = applied.astype(np.float32)  # the policy's float32 action
-        a_av_before = w.a[:, 0].copy()  # World.step may update in place
+        a_before = w.a.copy() if self._social.shape[0] else w.a[:, :1].copy()  # updated in place
         merged_before = w.merged[:, 0].copy()
         self._lateral[:, 0] = act[:, 1]  # the AV's lateral speed (MVs': theirs, on lanes)
         w.step(accel, self._lateral, checked=False)
@@ -432,9 +445,10 @@ class MergeVectorEnv(VectorEnv):
         reward = np.empty(self.num_envs)
         terminated = np.empty(self.num_envs, dtype=bool)
         truncated = np.empty(self.num_envs, dtype=bool)
-        _outcome_kernel(w.v, w.a, a_av_before, merged_before, w.merged[:, 0],
-                        w.crashed, w.collided, w.merge_failed, w.step_count, self._horizon,
-                        resetting, reward, terminated, truncated)
+        _outcome_kernel(w.s, w.v, w.a, w.y, w.active, w.ramp, w.merged, w.n_lanes, a_before,
+                        merged_before, w.merged[:, 0], w.crashed, w.collided, w.merge_failed,
+                        w.step_count, self._horizon, resetting, self._social, self._cands,
+                        self._scratch, reward, terminated, truncated)
         self._clipped += clipped
 
         if self.autoreset_mode is AutoresetMode.SAME_STEP:

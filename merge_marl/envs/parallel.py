@@ -11,7 +11,7 @@ from __future__ import annotations
 import functools
 import math
 import operator
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -37,6 +37,7 @@ from merge_marl.envs.drivers import (
 from merge_marl.envs.step_kernel import env_step
 from merge_marl.sim import road
 from merge_marl.sim.observation import AV_OBS_DIM, MV_OBS_DIM, observer
+from merge_marl.sim.rewards import reward_vector
 from merge_marl.sim.scenario import AnyScenario, get_scenario, is_inflow
 from merge_marl.sim.world import KIND_AV, KIND_HV, KIND_MV, World
 
@@ -88,6 +89,7 @@ class MergeParallelEnv(ParallelEnv):
                  render_mode: str | None = None, controlled: tuple[str, ...] = KINDS,
                  av_policy: Any = None, mv_policy: Any = "idm", mv_kwargs: dict | None = None,
                  hv_policy: Any = "ramp-idm", roster: str = "dynamic",
+                 reward: str = "default", social_weights: Mapping[str, float] | None = None,
                  **overrides: Any) -> None:
         """``scenario``: a preset name (``S1``-``S3``, ``random``, ``inflow-10/25/33/100``), a
         ``.toml``/``.json`` path, a mapping of fields or a scenario object; ``overrides``
@@ -108,7 +110,11 @@ class MergeParallelEnv(ParallelEnv):
         agents, such as TorchRL and BenchMARL: every possible agent is in ``agents`` from reset
         to the end of the episode; a vehicle not on the road, not yet arrived or gone, has a
         zero observation, reward 0 and ``infos[agent]["active"] == False``, its action is
-        ignored, and nobody terminates before the episode ends; every step is one 0.1 s step)."""
+        ignored, and nobody terminates before the episode ends; every step is one 0.1 s step).
+
+        ``reward``: ``"default"`` or ``"social"`` (each ramp vehicle also pays for the
+        deceleration, jerk and hard braking of the MVs it affects; ``social_weights``, a mapping
+        of :class:`merge_marl.sim.rewards.SocialWeights` fields, overrides its weights)."""
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; "
                              f"valid: {self.metadata['render_modes']}")
@@ -117,6 +123,8 @@ class MergeParallelEnv(ParallelEnv):
             raise ValueError(f"unknown roster {roster!r}; valid: {list(ROSTERS)}")
         self.roster = roster
         self._fixed = roster == "fixed"
+        self._social = reward_vector(reward, social_weights)
+        self.reward = reward
         if "av" in self.controlled and av_policy is not None:
             raise ValueError("av_policy drives the AVs inside the env: give it only when 'av' "
                              f"is not in controlled (controlled={self.controlled!r})")
@@ -195,6 +203,7 @@ class MergeParallelEnv(ParallelEnv):
         self._act_views = (self._act_out[None, :n], self._act_out[None, n:])
         self._act_clipped = np.zeros(2 * n, dtype=bool)
         self._reward_buf = np.zeros(n)
+        self._cands = np.zeros(n, dtype=np.int64)  # the social reward's scratch
         # scratch for the state before a step: accelerations, merged and forced-stop flags
         self._before = (np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool))
         self._no_merge = np.zeros(n, dtype=bool)
@@ -341,7 +350,7 @@ class MergeParallelEnv(ParallelEnv):
         first, n_clipped, any_exit, collided, failed, step = env_step(
             *self._step_arrays, self._act_buf, self._act_low, self._act_high,
             self._act_clipped, self._act_out, *self._act_views, *self._before,
-            self._reward_buf)
+            self._reward_buf, self._social, self._cands)
         if first >= 0:
             self._raise_not_finite(actions, self._act_buf)
         if n_clipped:

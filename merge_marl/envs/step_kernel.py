@@ -12,7 +12,7 @@ from numba import njit
 
 from merge_marl.envs.actions import clip_actions
 from merge_marl.sim import kernels
-from merge_marl.sim.rewards import row_rewards
+from merge_marl.sim.rewards import add_social_terms, row_rewards
 
 
 @njit(cache=True)
@@ -20,7 +20,7 @@ def env_step(s, v, a, y, vy, active, ramp, merged, merge_step, forced_stop, exit
              leader, follower, ramp_leader, ramp_follower, step_count, conv_length, exit_s,
              wait_at_end, collided, merge_failed, n_lanes, lane, lane_leader, lane_follower,
              values, low, high, clipped, out, accel, lateral_speed, a_before, merged_before,
-             forced_before, rewards):  # pragma: no cover - compiled
+             forced_before, rewards, social, cands):  # pragma: no cover - compiled
     """One step of a one-row world with the flat action vector ``values`` ``(2N,)``
     (accelerations, then lateral speeds).
 
@@ -30,7 +30,10 @@ def env_step(s, v, a, y, vy, active, ramp, merged, merge_step, forced_stop, exit
        (:meth:`merge_marl.sim.world.World.step_arrays`) and
        :func:`merge_marl.sim.rewards.row_rewards` of its slots into ``rewards``
        (``a_before``, ``merged_before``, ``forced_before`` ``(N,)`` scratch for the state
-       before the step). A non-finite value changes nothing.
+       before the step), then, with a non-empty ``social``
+       (:func:`merge_marl.sim.rewards.reward_vector`), the social terms
+       (:func:`merge_marl.sim.rewards.add_social_terms`; ``cands`` ``(N,)`` int64 scratch).
+       A non-finite value changes nothing.
 
     Returns ``(first, n_clipped, any_exit, collided, merge_failed, step)``: the index of the
     first non-finite value (-1: none), the number of clipped values, whether a vehicle left the
@@ -51,4 +54,7 @@ def env_step(s, v, a, y, vy, active, ramp, merged, merge_step, forced_stop, exit
     row_rewards(v[0], a[0], a_before, crashed[0], ramp[0], merged[0], merged_before,
                 forced_stop[0], forced_before, s[0], conv_length[0],
                 merge_failed[0] and not failed_before, rewards)
+    if social.shape[0] > 0:
+        add_social_terms(s, v, a, a_before, y, active, ramp, merged, n_lanes, 0, social, cands,
+                         rewards)
     return -1, n_clipped, any_exit, collided[0], merge_failed[0], step_count[0]

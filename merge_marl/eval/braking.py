@@ -21,8 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-#: Acceleration (m/s^2) below which a vehicle brakes hard.
-HARD_BRAKING: float = -3.0
+from merge_marl.sim.road import HARD_BRAKING  # its one home, beside the other accelerations
 
 
 def _check(a: np.ndarray, name: str = "a") -> np.ndarray:

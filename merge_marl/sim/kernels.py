@@ -295,7 +295,7 @@ def _neighbour_fields(out, k, s, v, a, b, j):
 def challenger(s, v, merged, b, i, cands, n_cands, v_min, ahead_only):
     """The ramp vehicle main-road vehicle ``i`` of row ``b`` reacts to (-1: none), by motion and
     signal only, among the row's active ramp vehicles ``cands[:n_cands]``
-    (:func:`_ramp_candidates`). Among the signalling (unmerged) ones, with arrival times at
+    (:func:`ramp_candidates`). Among the signalling (unmerged) ones, with arrival times at
     their conflict points at current speeds (floored at ``v_min``), as the MV model projects
     them: the latest one to arrive before the MV (directly ahead of it in arrival order); if
     none arrives before it, the first to arrive after it. With no signalling ramp vehicle, the
@@ -345,7 +345,21 @@ def _nearest_signalling(s, merged, b, i, cands, n_cands):
 
 
 @njit(cache=True, inline="always")
-def _ramp_candidates(active, ramp, b, out):
+def watched(s, v, y, active, merged, n_lanes, b, i, cands, n_cands, v_min):
+    """The ramp vehicle main-road vehicle ``i`` of row ``b`` watches (-1: none, or not on the
+    road): the one its observation's "AV" fields describe and its driver reacts to. In lane 0,
+    or on one main lane: its :func:`challenger`; on several lanes, outside lane 0: the nearest
+    signalling one (:func:`_nearest_signalling`). ``cands[:n_cands]``: the row's active ramp
+    vehicles (:func:`ramp_candidates`)."""
+    if not active[b, i]:
+        return -1
+    if n_lanes[b] > 1 and not occupies(y[b, i], 0):
+        return _nearest_signalling(s, merged, b, i, cands, n_cands)
+    return challenger(s, v, merged, b, i, cands, n_cands, v_min, False)
+
+
+@njit(cache=True, inline="always")
+def ramp_candidates(active, ramp, b, out):
     """Write row ``b``'s active ramp vehicles into ``out``; return how many."""
     n = 0
     for c in range(active.shape[1]):
@@ -390,7 +404,7 @@ def mv_observations(s, v, a, y, active, ramp, merged, leader, follower, n_lanes,
     D = out.shape[2]
     cands = np.empty(N, dtype=np.int64)
     for b in range(B):
-        n = _ramp_candidates(active, ramp, b, cands)
+        n = ramp_candidates(active, ramp, b, cands)
         for i in range(N):
             if ramp[b, i]:
                 for q in range(D):
@@ -406,12 +420,7 @@ def mv_observations(s, v, a, y, active, ramp, merged, leader, follower, n_lanes,
             else:
                 _put_neighbour(out, b, i, 3, s, v, a, leader[b, i])
                 _put_neighbour(out, b, i, 7, s, v, a, follower[b, i])
-            c = -1
-            if active[b, i]:
-                if n_lanes[b] > 1 and not occupies(y[b, i], 0):
-                    c = _nearest_signalling(s, merged, b, i, cands, n)
-                else:
-                    c = challenger(s, v, merged, b, i, cands, n, v_min, False)
+            c = watched(s, v, y, active, merged, n_lanes, b, i, cands, n, v_min)
             if c >= 0:
                 signal = 0.0 if merged[b, c] else 1.0
                 out[b, i, 11] = s[b, c]
@@ -461,7 +470,7 @@ def av_observations(s, v, a, y, active, ramp, merged, kind, number, ramp_leader,
             o[4] = conv_length[b] - s[b, g]
             o[5] = 1.0 if merged[b, g] else 0.0
             if merged[b, g]:  # its challenger: the signalling ramp vehicle cutting in ahead
-                n_c = _ramp_candidates(active, ramp, b, cands)
+                n_c = ramp_candidates(active, ramp, b, cands)
                 _neighbour_fields(o, 6, s, v, a, b,
                                   challenger(s, v, merged, b, g, cands, n_c, v_min, True))
             else:

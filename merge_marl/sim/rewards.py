@@ -11,13 +11,33 @@ Per agent per step (RL convenience; benchmark scoring never uses rewards):
 
 ``v`` in m/s, ``jerk = (a - a_before) / Ts`` in m/s^3. Progress is capped at ``SPEED_CAP``:
 without the cap, the reward paid for speed without limit and a trained AV merged at ~100 m/s.
+
+**The social reward** (``reward="social"``, :class:`SocialWeights`) adds, to each ramp vehicle
+``c`` (an AV, a human ramp driver), the cost it imposes on the main-road vehicles it affects:
+the set ``A(c)`` of MVs on the road after the step whose watched ramp vehicle is ``c``
+(:func:`merge_marl.sim.kernels.watched`: the vehicle their observation's "AV" fields describe
+and their driver reacts to; with one AV, every MV on the road)::
+
+    r_c -= sum over j in A(c) of  W_DECEL * min(a_j, 0)^2 * Ts  +  W_MV_JERK * jerk_j^2 * Ts
+                                  + R_HARD * [a_j < HARD_BRAKING <= a_j_before]
+
+the MVs' deceleration (m/s^2) and jerk (m/s^3) and each hard-braking event they start
+(:data:`merge_marl.sim.road.HARD_BRAKING`; summed over an episode, the events that
+:func:`merge_marl.eval.braking.hard_braking_events` counts). The paper's social-acceptance
+terms, made a reward; the MVs' own rewards are unchanged.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+
+import numpy as np
 from numba import njit
 
-from merge_marl.sim import road
+from merge_marl import games
+from merge_marl.sim import kernels, road
 
 W_PROGRESS = 0.1
 W_JERK = 0.01
@@ -25,6 +45,64 @@ SPEED_CAP = 15.0
 R_COLLISION = -10.0
 R_MERGED = 5.0
 R_MERGE_FAILED = -10.0
+
+#: The env's reward options: the default reward, and the default plus the social terms.
+REWARDS = ("default", "social")
+
+
+@dataclass(frozen=True)
+class SocialWeights:
+    """The social reward's weights (module docstring), each >= 0 and finite: ``decel`` per
+    (m/s^2)^2 s of an affected MV's deceleration, ``jerk`` per (m/s^3)^2 s of its jerk,
+    ``hard_braking`` per hard-braking event it starts. Chosen (docs/spec.md section 5): the MV's
+    jerk weighs as the AV's own (:data:`W_JERK`); a 2 m/s^2 brake held 1 s costs 0.4, as
+    much as 4 s of progress at 10 m/s; a hard-braking event costs 2, two fifths of a merge."""
+
+    decel: float = 0.1
+    jerk: float = W_JERK
+    hard_braking: float = 2.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, int | float) \
+                    or not math.isfinite(value) or value < 0:
+                raise ValueError(f"social weight {f.name!r} must be a finite number >= 0, "
+                                 f"got {value!r}")
+
+    @classmethod
+    def of(cls, weights: Mapping[str, float] | SocialWeights | None) -> SocialWeights:
+        """The weights of a mapping (unknown keys: ``ValueError`` naming them; missing keys:
+        the defaults), an instance, or ``None`` (the defaults)."""
+        if weights is None or isinstance(weights, SocialWeights):
+            return weights or cls()
+        if not isinstance(weights, Mapping):
+            raise ValueError(f"social_weights must be a mapping of {[f.name for f in fields(cls)]}"
+                             f", got {weights!r}")
+        unknown = sorted(set(weights) - {f.name for f in fields(cls)})
+        if unknown:
+            raise ValueError(f"unknown social weight(s) {unknown}; valid: "
+                             f"{[f.name for f in fields(cls)]}")
+        return cls(**weights)
+
+    def vector(self) -> np.ndarray:
+        """The compiled kernels' argument: ``[decel, jerk, hard_braking, HARD_BRAKING, V_MIN]``
+        (constants travel as arguments: Numba's disk cache would not see them change)."""
+        return np.array([self.decel, self.jerk, self.hard_braking, road.HARD_BRAKING,
+                         games.V_MIN])
+
+
+def reward_vector(reward: str, social_weights: Mapping[str, float] | SocialWeights | None
+                  ) -> np.ndarray:
+    """The env's reward option as the compiled step's argument: empty for ``"default"``,
+    :meth:`SocialWeights.vector` for ``"social"``; a clear ``ValueError`` otherwise."""
+    if reward not in REWARDS:
+        raise ValueError(f"unknown reward {reward!r}; valid: {list(REWARDS)}")
+    if reward == "default":
+        if social_weights is not None:
+            raise ValueError("social_weights needs reward='social'")
+        return np.empty(0)
+    return SocialWeights.of(social_weights).vector()
 
 
 @njit(cache=True)
@@ -57,3 +135,29 @@ def row_rewards(v, a, a_before, crashed, ramp, merged, merged_before, forced, fo
             new_failure and not merged[i] and s[i] >= conv_length))
         out[i] = vehicle_reward(v[i], a[i], a_before[i], crashed[i], newly, failed)
 
+
+
+@njit(cache=True)
+def add_social_terms(s, v, a, a_before, y, active, ramp, merged, n_lanes, b, social, cands,
+                     out):
+    """Subtract the social terms (module docstring) of row ``b`` after a step from ``out``
+    ``(N,)``, slot by slot of the watched ramp vehicles. ``a_before`` ``(N,)``: the row's
+    accelerations before the step; ``social``: :meth:`SocialWeights.vector`; ``cands`` ``(N,)``
+    int64 scratch."""
+    n = kernels.ramp_candidates(active, ramp, b, cands)
+    if n == 0:
+        return
+    w_decel, w_jerk, r_hard, hard, v_min = social[0], social[1], social[2], social[3], social[4]
+    ts = road.TS
+    for j in range(s.shape[1]):
+        if ramp[b, j] or not active[b, j]:
+            continue
+        c = kernels.watched(s, v, y, active, merged, n_lanes, b, j, cands, n, v_min)
+        if c < 0:
+            continue
+        acc = a[b, j]
+        jerk = (acc - a_before[j]) / ts
+        dec = min(acc, 0.0)
+        out[c] -= w_decel * (dec * dec) * ts + w_jerk * (jerk * jerk) * ts
+        if acc < hard and not a_before[j] < hard:
+            out[c] -= r_hard

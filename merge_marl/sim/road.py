@@ -30,6 +30,11 @@ CONV_LENGTH: float = 100.0
 A_MIN: float = -6.0
 A_MAX: float = 3.0
 VY_MAX: float = 1.5
+#: Acceleration (m/s^2) below which a vehicle brakes hard: the 0.3 g (2.94 m/s^2) and 3.0
+#: m/s^2 thresholds of naturalistic harsh-braking studies (docs/drivers.md). The hard-braking
+#: metrics (:mod:`merge_marl.eval.braking`) and the social reward (:mod:`merge_marl.sim.rewards`)
+#: count against it.
+HARD_BRAKING: float = -3.0
 #: A human-like lane change's lateral speed (m/s), not the 1.5 m/s action bound: exiD car
 #: merges peak at 1.0-1.35 m/s and take 2.2-4.7 s; the full 3.5 m lane takes 2.9 s. EGT's and
 #: the human ramp driver's.
