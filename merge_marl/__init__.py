@@ -13,6 +13,15 @@ from typing import Any
 
 __version__ = "0.3.0"
 
+
+def _guard_numba_cache() -> None:
+    from merge_marl import _numba_cache
+
+    _numba_cache.refresh()  # stale callers of a changed compiled function (module docstring)
+
+
+_guard_numba_cache()
+
 def _register_gymnasium() -> None:
     from merge_marl.envs import register_gymnasium
 

@@ -6,6 +6,7 @@ third-party packages):
 
 * ``merge_marl.games``: nothing of merge_marl;
 * ``merge_marl.registry``: nothing of merge_marl;
+* ``merge_marl._numba_cache`` (the cache guard ``__init__`` runs first): nothing of merge_marl;
 * ``merge_marl.sim.*``: sim, games;
 * ``merge_marl.planning.*``: sim, games, planning;
 * ``merge_marl.envs.*``: sim, games, envs, registry;
@@ -39,6 +40,7 @@ TOP = "top"
 ALLOWED: dict[str, frozenset[str]] = {
     "games": frozenset(),
     "registry": frozenset(),
+    "_numba_cache": frozenset(),
     "sim": frozenset({"sim", "games"}),
     "planning": frozenset({"sim", "games", "planning"}),
     "envs": frozenset({"sim", "games", "envs", "registry"}),
@@ -47,7 +49,7 @@ ALLOWED: dict[str, frozenset[str]] = {
     "eval": frozenset({"games", "registry", "sim", "planning", "envs", "policies", "baselines",
                        "eval", TOP}),
     TOP: frozenset({"games", "registry", "sim", "planning", "envs", "policies", "baselines",
-                    "eval", TOP}),
+                    "eval", "_numba_cache", TOP}),
 }
 #: top-level modules eval may not import (the rest of the top layer it may)
 EVAL_FORBIDDEN = frozenset({"merge_marl.cli", "merge_marl.demo"})
@@ -67,7 +69,7 @@ def layer_of(module: str) -> str | None:
     """The layer of a merge_marl module (None: a module no layer rule covers)."""
     if module in _TOP_MODULES:
         return TOP
-    if module in ("merge_marl.games", "merge_marl.registry"):
+    if module in ("merge_marl.games", "merge_marl.registry", "merge_marl._numba_cache"):
         return module.rsplit(".", 1)[1]
     for layer in _SUBPACKAGE_LAYERS:
         prefix = f"{PACKAGE}.{layer}"
