@@ -70,7 +70,8 @@ a ramp vehicle (each AV: the first release's AV reward, per AV) `+5` on merging 
 merge failure or a forced stop. With `reward="social"` each ramp vehicle also pays for the MVs
 it affects (those whose observation's "AV" fields describe it: with one AV, every MV on the
 road): `0.1 * min(a, 0)^2 * Ts + 0.01 * jerk^2 * Ts` per MV and `2` per hard-braking event
-(below -3 m/s^2) an MV starts (docs/spec.md section 5).
+(below -3 m/s^2) an MV starts, and `0.1` per comfort bound its own acceleration or jerk breaks
+in a step (docs/spec.md section 5).
 
 **Infos**, every value a number (bool or int): `collision`, `merge_failed` (episode events
 so far), `merged` (a ramp vehicle: its own merge; an MV: every ramp vehicle so far has
@@ -118,8 +119,8 @@ merge_v3.parallel_env(scenario="S1", max_cycles=None, render_mode=None,
   False` and its action ignored; nobody terminates before the episode ends; docs/spec.md
   section 5).
 * `reward`: `"default"` (above) or `"social"` (the default reward plus the social terms of
-  each ramp vehicle); `social_weights`: a mapping of `decel` (default 0.1), `jerk` (0.01) and
-  `hard_braking` (2.0), each `>= 0`, overriding the social terms' weights.
+  each ramp vehicle); `social_weights`: a mapping of `decel` (default 0.1), `jerk` (0.01),
+  `hard_braking` (2.0) and `comfort` (0.1), each `>= 0`, overriding the social terms' weights.
 * `**overrides`: scenario fields replaced for this env, validated like the rest, e.g.
   `duration_s=20`, `conv_length=80`, `mv_headway_mean=1.0` (one number: every MV), `n_av=2`,
   `av_share=0.5`, `n_lanes=2` (Table II: `mv_lanes`, each MV's starting lane). The fields `reaction_delay` (s, a whole number of steps, default 0.5),

@@ -57,6 +57,17 @@ def test_terms_by_hand():
     assert only_hard[0] == -1.5
 
 
+def test_the_ramp_vehicles_own_comfort_by_hand():
+    a_before = [2.0, 0.0, 0.0, 0.0]
+    only = SocialWeights(decel=0.0, jerk=0.0, hard_braking=0.0, comfort=0.5)
+    w = _row(a_before, [2.5, 0.0, 0.0, 0.0])  # above 2.40 m/s^2 and 5 m/s^3 of jerk: both
+    assert _social(w, a_before, only)[0] == -1.0
+    w = _row(a_before, [2.3, 0.0, 0.0, 0.0])  # inside the bounds, 3 m/s^3: neither
+    assert _social(w, a_before, only)[0] == 0.0
+    w = _row([-3.9, 0.0, 0.0, 0.0], [-4.1, 0.0, 0.0, 0.0])  # below -4.05 m/s^2 only
+    assert _social(w, [-3.9, 0.0, 0.0, 0.0], only)[0] == -0.5
+
+
 def test_a_brake_continued_is_not_a_new_event_and_an_absent_mv_costs_nothing():
     a_before = [0.0, -3.5, 0.0, 0.0]
     w = _row(a_before, [0.0, -4.0, 0.0, 0.0])
@@ -71,11 +82,11 @@ def _s1_run(scenario: str, seed: int, reward: str):
     env = merge_marl.parallel_env(scenario, controlled=("av",), reward=reward)
     env.reset(seed=seed)
     act = {"av_0": np.array([1.0, 1.0], dtype=np.float32)}
-    rewards, accel, states = [], [env.world.a[0, 1:].copy()], []
+    rewards, accel, states = [], [env.world.a[0].copy()], []
     while env.agents:
         _, r, *_ = env.step(act)
         rewards.append(r["av_0"])
-        accel.append(env.world.a[0, 1:].copy())
+        accel.append(env.world.a[0].copy())
         states.append(env.state())
     return np.array(rewards), np.array(accel), np.array(states)
 
@@ -85,13 +96,19 @@ def test_episode_sum_equals_the_mvs_costs_and_the_hard_braking_metric():
     social reward minus the default one is the MVs' summed costs, with the hard-braking events
     counted independently by :func:`merge_marl.eval.braking.hard_braking_events`."""
     r_default, _, states_default = _s1_run("S3", 3, "default")
-    r_social, a, states = _s1_run("S3", 3, "social")
+    r_social, accel, states = _s1_run("S3", 3, "social")
     np.testing.assert_array_equal(states, states_default)  # the reward changes no trajectory
+    av, a = accel[:, 0], accel[:, 1:]
     jerk = np.diff(a, axis=0) / TS
     decel = np.minimum(a[1:], 0.0)
     events = int(hard_braking_events(a[1:]).sum())
     assert events >= 1  # the hard-braking term is exercised
-    expected = -(0.1 * (decel ** 2).sum() * TS + 0.01 * (jerk ** 2).sum() * TS + 2.0 * events)
+    # the AV's own comfort: steps outside the acceleration bounds, and jerk samples beyond
+    av_broken = (int(((av[1:] < road.COMFORT_A_MIN) | (av[1:] > road.COMFORT_A_MAX)).sum())
+                 + int((np.abs(np.diff(av) / TS) >= road.COMFORT_JERK_MAX).sum()))
+    assert av_broken >= 1  # its first step's jerk (0 -> 1 m/s^2 in 0.1 s) at least
+    expected = -(0.1 * (decel ** 2).sum() * TS + 0.01 * (jerk ** 2).sum() * TS + 2.0 * events
+                 + 0.1 * av_broken)
     assert (r_social - r_default).sum() == pytest.approx(expected, rel=1e-9)
     assert (r_social <= r_default + 1e-12).all()
 
@@ -116,8 +133,12 @@ def test_each_ramp_vehicle_pays_for_the_mvs_that_watch_it():
         if (w.active[0] & ~on).any():
             continue  # a vehicle entered after the physical step (the watched ones may change)
         obs = mv_observations(w)[0]
-        cost = dict.fromkeys(r1, 0.0)
         slot = {a: e1._slot[a] for a in r1}
+        cost = {}
+        for agent, c in slot.items():  # its own comfort
+            own_jerk = abs(w.a[0, c] - a_before[c]) / TS
+            cost[agent] = 0.1 * ((not road.COMFORT_A_MIN <= w.a[0, c] <= road.COMFORT_A_MAX)
+                                 + (own_jerk >= road.COMFORT_JERK_MAX)) if w.active[0, c] else 0.0
         for j in np.flatnonzero(w.active[0] & ~w.ramp[0]):
             if obs[j, MV_INDEX["av_signal"]] + obs[j, MV_INDEX["av_in_main"]] < 0.5:
                 continue  # it watches nobody
@@ -161,4 +182,6 @@ def test_bad_reward_options_are_named(kwargs, match):
 def test_reward_vector_default_is_empty():
     assert reward_vector("default", None).shape == (0,)
     np.testing.assert_array_equal(reward_vector("social", {"hard_braking": 1.0}),
-                                  [0.1, 0.01, 1.0, road.HARD_BRAKING, 0.1])
+                                  [0.1, 0.01, 1.0, road.HARD_BRAKING, 0.1, 0.1,
+                                   road.COMFORT_A_MIN, road.COMFORT_A_MAX,
+                                   road.COMFORT_JERK_MAX])

@@ -35,15 +35,12 @@ from merge_marl.eval.braking import (
 from merge_marl.eval.traffic import TRAFFIC_METRIC_INFO
 from merge_marl.eval.trajectory import Trajectory
 from merge_marl.sim import road
+from merge_marl.sim.road import COMFORT_A_MAX, COMFORT_A_MIN, COMFORT_JERK_MAX  # their home
 
 #: TTC values above this (s) are capped before averaging; so is ``min_ttc``.
 TTC_CAP = 10.0
 #: TTC threshold (s) of the exposure measures TET and TIT (Minderhoud & Bovy 2001).
 TTC_STAR = 3.0
-#: nuPlan-style comfort bounds: longitudinal acceleration (m/s^2) and |jerk| (m/s^3).
-COMFORT_A_MIN = -4.05
-COMFORT_A_MAX = 2.40
-COMFORT_JERK_MAX = 4.13
 
 NAN = float("nan")
 

@@ -35,6 +35,11 @@ VY_MAX: float = 1.5
 #: metrics (:mod:`merge_marl.eval.braking`) and the social reward (:mod:`merge_marl.sim.rewards`)
 #: count against it.
 HARD_BRAKING: float = -3.0
+#: nuPlan-style comfort bounds: longitudinal acceleration (m/s^2) and |jerk| (m/s^3); the
+#: comfort metrics (:mod:`merge_marl.eval.metrics`) and the social reward's own-comfort term.
+COMFORT_A_MIN: float = -4.05
+COMFORT_A_MAX: float = 2.40
+COMFORT_JERK_MAX: float = 4.13
 #: A human-like lane change's lateral speed (m/s), not the 1.5 m/s action bound: exiD car
 #: merges peak at 1.0-1.35 m/s and take 2.2-4.7 s; the full 3.5 m lane takes 2.9 s. EGT's and
 #: the human ramp driver's.
