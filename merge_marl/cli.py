@@ -377,8 +377,10 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run every policy on every scenario with the same seeds and write "
                     "DIR/episodes.parquet (one row per episode, every metric, an 'error' "
                     "column), DIR/leaderboard.md (Table III layout: mean [95% CI], best in "
-                    "bold, paired differences vs the first policy), DIR/leaderboard.json and "
-                    "DIR/figures/. Completed episodes are checkpointed in DIR/.checkpoints: "
+                    "bold, paired differences vs the first policy; last, the rliable "
+                    "aggregates: IQM, probability of improvement, performance profiles), "
+                    "DIR/leaderboard.json and DIR/figures/. Completed episodes are "
+                    "checkpointed in DIR/.checkpoints: "
                     "re-running the same command after an interruption runs only the missing "
                     "ones (delete that folder to start over).")
     p.add_argument("--policies", nargs="+", metavar="NAME", default=None,

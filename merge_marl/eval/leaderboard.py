@@ -17,6 +17,12 @@ for any number of policies): the five Table III metrics as columns, ``mean [95% 
 the best mean per column in bold, then a table of paired differences versus the first policy. An
 inflow scenario's table has the traffic columns instead (:data:`TRAFFIC_COLUMNS`: throughput,
 total delay, ramp merge rate and wait, collision rate, MV jerk, TET).
+
+Over every scenario and seed at once, the rliable aggregates of the headline metrics
+(:data:`RLIABLE_METRICS`; :mod:`merge_marl.eval.rliable_stats`): the interquartile mean with its
+stratified bootstrap CI, the probability of improvement of every policy over every other and the
+performance profiles, under ``"rliable"`` in ``leaderboard.json``, in a last Markdown section and
+in ``figures/performance_profiles.png``.
 """
 
 from __future__ import annotations
@@ -32,6 +38,7 @@ from typing import Any
 from merge_marl.eval.aggregate import episode_values, group_paired, group_summaries
 from merge_marl.eval.files import atomic_path, write_atomic
 from merge_marl.eval.provenance import git_commit, machine_info
+from merge_marl.eval.rliable_stats import leaderboard_aggregates
 from merge_marl.eval.runner import TIMING_COLUMNS
 
 #: The env module the episodes ran on (its metadata name) and the leaderboard format version.
@@ -96,6 +103,46 @@ LANE_TRAFFIC_COLUMNS: tuple[Column, ...] = (
     Column("throughput_vph_lane1", "Throughput lane 1 (veh/h)", "higher"),
     *LANE_COLUMNS,
 )
+
+
+#: The headline metrics of the rliable aggregates, one each for comfort (the MVs' mean jerk),
+#: safety (TET) and the merge's cost to the main road (merge-induced hard brakes): columns of
+#: both the Table II and the inflow scenarios, all lower-is-better, defined in every episode
+#: that completed (``merge_induced_hard_brakes`` needs the counterfactual the runner always runs).
+RLIABLE_METRICS: tuple[str, ...] = ("mean_jerk_mv", "ttc_exposure", "merge_induced_hard_brakes")
+
+
+def directed_columns() -> dict[str, Column]:
+    """Every leaderboard column with a direction (``better`` set), by name: the metrics the
+    rliable aggregates can take."""
+    out: dict[str, Column] = {}
+    for c in (*TABLE_III, *TRAFFIC_COLUMNS, *LANE_TRAFFIC_COLUMNS):
+        if c.better is not None:
+            out.setdefault(c.name, c)
+    return out
+
+
+def rliable_columns(names: Sequence[str]) -> tuple[Column, ...]:
+    """The columns of the metric ``names``; a ``ValueError`` names any that is not a directed
+    leaderboard column (:func:`directed_columns`)."""
+    known = directed_columns()
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise ValueError(f"unknown rliable metric(s) {unknown}: each must be a leaderboard "
+                         f"column with a direction, one of {sorted(known)}")
+    return tuple(known[n] for n in names)
+
+
+def rliable_section(rows: Sequence[Mapping[str, Any]], policies: Sequence[str],
+                    scenarios: Sequence[str],
+                    metrics: Sequence[str] = RLIABLE_METRICS) -> dict[str, Any]:
+    """The ``"rliable"`` entry of ``leaderboard.json``: IQM, probability of improvement and
+    performance profiles of ``metrics`` over every scenario and seed
+    (:func:`merge_marl.eval.rliable_stats.leaderboard_aggregates`; 2000 resamples, seed 0)."""
+    cols = rliable_columns(metrics)
+    return leaderboard_aggregates(rows, policies, scenarios,
+                                  [{"name": c.name, "label": c.label, "better": c.better}
+                                   for c in cols])
 
 
 def columns_for(scenario: str, table_columns: Sequence[Column] = TABLE_III
@@ -210,11 +257,14 @@ def scenario_fields(scenarios: Sequence[str], overrides: Mapping[str, Any]) -> d
 
 
 def build_json(rows: Sequence[Mapping[str, Any]], policies: Sequence[str],
-               scenarios: Sequence[str], config: Mapping[str, Any]) -> dict[str, Any]:
+               scenarios: Sequence[str], config: Mapping[str, Any],
+               rliable_metrics: Sequence[str] = RLIABLE_METRICS) -> dict[str, Any]:
     """The ``leaderboard.json`` document (docs/spec.md section 7b; layout in
-    docs/leaderboard.md)."""
+    docs/leaderboard.md); ``"rliable"`` holds the aggregates of ``rliable_metrics``
+    (:func:`rliable_section`)."""
     import merge_marl
 
+    rliable = rliable_section(rows, policies, scenarios, rliable_metrics)  # checks the names
     return {
         "benchmark": BENCHMARK_ID,
         "env": ENV_NAME,
@@ -227,6 +277,7 @@ def build_json(rows: Sequence[Mapping[str, Any]], policies: Sequence[str],
         "rows": summarize_rows(rows, policies, scenarios),
         "paired_differences": paired_rows(rows, policies, scenarios),
         "table_iii_reading": table_iii_reading(rows, policies, scenarios),
+        "rliable": rliable,
     }
 
 
@@ -314,7 +365,71 @@ def render_markdown(doc: Mapping[str, Any], columns: Sequence[Column] = TABLE_II
                 cells = [_fmt(r["metrics"][c.name], c.scale) for c in TABLE_III_READING]
                 lines.append(f"| {r['policy']} | " + " | ".join(cells) + " |")
         lines.append("")
+    if doc.get("rliable"):
+        lines += [*rliable_markdown(doc["rliable"]), ""]
     return "\n".join(lines)
+
+
+def _interval_cell(value: float | None, ci: Sequence[float | None], scale: float = 1.0) -> str:
+    """``value [lo, hi]``; ``[not enough seeds]`` for a CI that is null though the value is
+    not (no scenario has two seeds); ``n/a`` without a value."""
+    if value is None:
+        return "n/a"
+    if ci[0] is None:
+        return f"{_fmt(value, scale)} [not enough seeds]"
+    return f"{_fmt(value, scale)} [{_fmt(ci[0], scale)}, {_fmt(ci[1], scale)}]"
+
+
+def rliable_markdown(section: Mapping[str, Any]) -> list[str]:
+    """The Markdown lines of the ``"rliable"`` section: the IQM table (one row per policy, one
+    column per headline metric) and a probability-of-improvement matrix per metric."""
+    arrows = {"lower": "↓", "higher": "↑"}
+    metrics, policies = section["metrics"], section["policies"]
+    method = section["method"]
+    scale = {m["name"]: getattr(directed_columns().get(m["name"]), "scale", 1.0)
+             for m in metrics}
+    lines = ["## rliable aggregates over every scenario and seed", "",
+             f"Pooled over the scenarios (tasks) and seeds (runs) of the completed episodes "
+             f"(Agarwal et al. 2021, `rliable`; definitions in docs/leaderboard.md): the "
+             f"interquartile mean (IQM, the mean of the middle 50% of the scores) [95% "
+             f"stratified bootstrap CI: seeds resampled within each scenario, "
+             f"{method['n_boot']} resamples, seed {method['seed']}]. Scores are in the "
+             f"metric's unit, not normalized; NaN scores are left out (a cell's `n=` says how "
+             f"many remained when fewer than the policy's).", ""]
+    if not metrics:
+        return [*lines, "No headline metric."]
+    lines += ["| Policy | " + " | ".join(f"{m['label']} {arrows[m['better']]}" for m in metrics)
+              + " | Scores |", "|---|" + "---|" * (len(metrics) + 1)]
+    by_key = {(e["policy"], e["metric"]): e for e in section["iqm"]}
+    for p in policies:
+        entries = [by_key[p, m["name"]] for m in metrics]
+        most = max(e["runs"] for e in entries)
+        cells = [_interval_cell(e["iqm"], e["ci95"], scale[e["metric"]])
+                 + (f" (n={e['runs']})" if e["runs"] < most else "") for e in entries]
+        lines.append(f"| {p} | " + " | ".join(cells) + f" | {most} |")
+    lines.append("")
+    if len(policies) < 2:
+        return [*lines, "Probability of improvement: needs two policies or more."]
+    lines += ["Probability of improvement P(row better than column): per scenario the "
+              "Mann-Whitney U statistic of the row's seeds over the column's (a tie counts a "
+              "half) over the number of pairs, averaged over the scenarios; better is lower "
+              "for ↓, higher for ↑; 0.5 is a tie [95% stratified bootstrap CI]. It compares "
+              "the distributions of the two policies' scores, unpaired; the paired "
+              "differences are above."]
+    poi = {(e["metric"], e["x"], e["y"]): e for e in section["probability_of_improvement"]}
+    for m in metrics:
+        lines += ["", f"**{m['label']} {arrows[m['better']]}**", "",
+                  "| P(row better than column) | " + " | ".join(policies) + " |",
+                  "|---|" + "---|" * len(policies)]
+        for x in policies:
+            cells = ["–" if x == y else _interval_cell(poi[m["name"], x, y]["probability"],
+                                                       poi[m["name"], x, y]["ci95"])
+                     for y in policies]
+            lines.append(f"| {x} | " + " | ".join(cells) + " |")
+    lines += ["", "Performance profiles (the fraction of scores better than each threshold) "
+              "are under `rliable` in `leaderboard.json` and, with the figures, in "
+              "`figures/performance_profiles.png`."]
+    return lines
 
 
 # ---------------------------------------------------------------------------- figures
@@ -365,6 +480,60 @@ def draw_bar_chart(doc: Mapping[str, Any], column: Column):
                  "95% CI)", fontsize=9)
     if len(scenarios) > 1:
         ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+PROFILE_FIGURE = "performance_profiles.png"
+
+
+def performance_profile_chart(doc: Mapping[str, Any], out_dir: Path) -> Path | None:
+    """``out_dir / "performance_profiles.png"`` (:func:`draw_performance_profiles`); ``None``
+    when the document has no rliable metric."""
+    section = doc.get("rliable") or {}
+    if not section.get("performance_profiles"):
+        return None
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fig = draw_performance_profiles(section)
+    path = out_dir / PROFILE_FIGURE
+    with atomic_path(path, keep_suffix=True) as tmp:
+        fig.savefig(tmp)
+    return path
+
+
+def draw_performance_profiles(section: Mapping[str, Any]):
+    """A matplotlib ``Figure``, one panel per headline metric: each policy's performance
+    profile (the fraction of its pooled scenario x seed scores better than tau; tau in the
+    column's display unit, ``tau * column.scale``) with its 95% stratified bootstrap band when
+    it has one."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    profiles = section["performance_profiles"]
+    labels = {m["name"]: m["label"] for m in section["metrics"]}
+    columns = directed_columns()
+    fig = Figure(figsize=(0.4 + 3.8 * len(profiles), 3.2), dpi=100)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(profiles), squeeze=False)[0]
+    for ax, prof in zip(axes, profiles, strict=True):
+        scale = columns[prof["metric"]].scale if prof["metric"] in columns else 1.0
+        taus = [t * scale for t in prof["tau"]]  # in the column's display unit
+        for e in prof["policies"]:
+            if not taus or e["runs"] == 0:
+                continue
+            (line,) = ax.plot(taus, e["fraction"], label=e["policy"])
+            if e["ci95_lower"] is not None:
+                ax.fill_between(taus, e["ci95_lower"], e["ci95_upper"], alpha=0.2,
+                                color=line.get_color(), linewidth=0)
+        if not taus:
+            ax.text(0.5, 0.5, "no scores", ha="center", va="center", transform=ax.transAxes)
+        op = "<" if prof["better"] == "lower" else ">"
+        ax.set_xlabel(f"tau, {labels.get(prof['metric'], prof['metric'])}", fontsize=9)
+        ax.set_ylabel(f"fraction of scores {op} tau")
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_title(f"{prof['metric']} ({prof['better']} is better)", fontsize=9)
+        if any(e["runs"] for e in prof["policies"]):
+            ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
 
@@ -430,6 +599,8 @@ def write_outputs(rows: Sequence[Mapping[str, Any]], out_dir: str | Path,
     failures: list[str] = []
     if figures:
         paths += bar_charts(doc, out / "figures")
+        profile = performance_profile_chart(doc, out / "figures")
+        paths += [profile] if profile else []
         figs, failures = episode_figures(policies, scenarios, seed0, out / "figures",
                                          config.get("overrides"), config.get("mv_policy", "idm"),
                                          drawn)
@@ -437,6 +608,6 @@ def write_outputs(rows: Sequence[Mapping[str, Any]], out_dir: str | Path,
     return {"doc": doc, "markdown": md, "paths": paths, "figure_failures": failures}
 
 
-__all__ = ["BENCHMARK_ID", "TABLE_III", "TIMING_COLUMNS", "TRAFFIC_COLUMNS", "Column",
-           "build_json", "render_markdown",
+__all__ = ["BENCHMARK_ID", "RLIABLE_METRICS", "TABLE_III", "TIMING_COLUMNS", "TRAFFIC_COLUMNS",
+           "Column", "build_json", "render_markdown", "rliable_section",
            "summarize_rows", "write_outputs"]
