@@ -1,7 +1,9 @@
-"""Train the shipped ``ppo`` AV policy: Stable-Baselines3 PPO on the batched vector env.
+"""Train the shipped ``ppo`` and ``ppo-social`` AV policies: Stable-Baselines3 PPO on the batched
+vector env.
 
     pip install -e ".[rl]"        # stable-baselines3 and torch (CPU is enough)
-    python benchmarks/train_ppo.py                      # the shipped budget (see --steps)
+    python benchmarks/train_ppo.py --steps 6000000      # ppo (the env's default reward)
+    python benchmarks/train_ppo.py --reward social --steps 6000000 --seed 920000  # ppo-social
     python benchmarks/train_ppo.py --steps 50000 --out /tmp/ppo   # a quick try
     python benchmarks/train_ppo.py --compare-vec-envs 65536        # adapter vs DummyVecEnv
 
@@ -9,19 +11,20 @@ Setup (docs/rl.md): one :class:`merge_marl.envs.gym_env.MergeVectorEnv` per scen
 S3, random; ``--envs`` sub-envs each, ``autoreset_mode="same_step"``) joined by
 :class:`merge_marl.envs.sb3.SB3VecEnv` with the unit action box, then SB3's ``VecMonitor`` and
 ``VecNormalize`` (observations and rewards normalised; the observation statistics ship with the
-policy). The reward is the env's AV reward. Training seeds: the joined env is reset once with
-``seed(--seed)`` (default 900000), so sub-env ``i`` draws its episodes from generator
-``900000 + i`` and its autoresets; no evaluation uses these generators (evaluation episodes are
-``reset(seed=n)`` for small ``n``: 0-99 in the tests, 3000+ and 7000+ in the benchmarks).
+policy). The reward is the env's AV reward, ``--reward default`` (``ppo``) or ``social``
+(``ppo-social``: the default plus the social terms, docs/spec.md section 5). Training seeds: the
+joined env is reset once with ``seed(--seed)`` (default 900000; ppo-social 920000), so sub-env
+``i`` draws its episodes from generator ``seed + i`` and its autoresets; no evaluation uses
+these generators (docs/seeds.md: 900000-999999 are training generators only).
 
-Writes to ``--out`` (default: the package and the tests):
-* ``policies/ppo_weights.npz`` (installed in ``merge_marl.policies``): the policy MLP's
+Writes to ``--out`` (default: the package and the tests), ``NAME`` = ``ppo`` or ``ppo_social``:
+* ``policies/NAME_weights.npz`` (installed in ``merge_marl.policies``): the policy MLP's
   weights, the observation mean and variance, clip and epsilon, and the training facts (steps,
-  wall time, seed, scenarios);
-* ``tests/data/ppo_golden.npz``: observations from evaluation-style episodes and SB3's
+  wall time, seed, scenarios, reward, library versions);
+* ``tests/data/NAME_golden.npz``: observations from evaluation-style episodes and SB3's
   deterministic actions on them (the NumPy inference test compares to 1e-5 without torch);
-* ``docs/figures/ppo_training.png`` and ``results/ppo_training.csv``: episode return, merge rate
-  and collision rate against env steps.
+* ``docs/figures/NAME_training.png`` and ``results/NAME_training.csv``: episode return, merge
+  rate and collision rate against env steps.
 """
 
 from __future__ import annotations
@@ -69,6 +72,19 @@ def _callback_class():
     return Curve
 
 
+def library_versions() -> dict[str, str]:
+    """The versions of the libraries a training run depends on (recorded with the weights)."""
+    import platform
+    from importlib.metadata import version
+
+    import merge_marl
+
+    out = {"python": platform.python_version(), "merge-marl": merge_marl.__version__}
+    for dist in ("stable-baselines3", "torch", "numpy", "gymnasium", "numba"):
+        out[dist] = version(dist)
+    return out
+
+
 def export(model, vecnorm, path: Path, facts: dict) -> None:
     """The deterministic policy as plain arrays: ``W{k}``, ``b{k}`` of the MLP (tanh hidden
     layers, linear output = the Gaussian mean), ``obs_mean``, ``obs_var``, ``clip_obs``,
@@ -111,9 +127,11 @@ def golden(model, vecnorm, path: Path, episodes: int = 4) -> None:
     np.savez_compressed(path, obs=obs_all, actions=np.asarray(act, dtype=np.float64))
 
 
-def figure(rows: list[dict], path: Path, window: int = 20) -> None:
+def figure(rows: list[dict], path: Path, window: int = 20, name: str = "PPO",
+           switch_at: int | None = None) -> None:
     """Return, merge rate and collision rate per rollout (light) and their rolling mean over
-    ``window`` rollouts (bold) against env steps."""
+    ``window`` rollouts (bold) against env steps; a dashed line where the reward switched
+    (``switch_at`` env steps: the warm start's end)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -131,9 +149,11 @@ def figure(rows: list[dict], path: Path, window: int = 20) -> None:
         a.plot(steps[k - 1:], smooth, color=colour, lw=1.8)
         a.set(title=title, xlabel="env steps (thousands)")
         a.grid(alpha=0.3)
+        if switch_at:
+            a.axvline(switch_at / 1e3, color="0.4", ls="--", lw=1.0)
     ax[1].set_ylim(0, 1.02)
     ax[2].set_ylim(0, None)
-    fig.suptitle(f"PPO on merge_v2 (S1, S2, S3, random; training episodes; bold: mean of "
+    fig.suptitle(f"{name} (S1, S2, S3, random; training episodes; bold: mean of "
                  f"{window} rollouts)")
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
@@ -182,12 +202,22 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=int, default=800_000, help="env steps (all sub-envs)")
     ap.add_argument("--envs", type=int, default=8, help="sub-envs per scenario")
-    ap.add_argument("--seed", type=int, default=900_000)
+    ap.add_argument("--seed", type=int, default=None,
+                    help="training generator seed (default 900000; 920000 with --reward social)")
+    ap.add_argument("--reward", choices=("default", "social"), default="default",
+                    help="the env's reward option: default (ppo) or social (ppo-social)")
+    ap.add_argument("--warm-start-steps", type=int, default=0, metavar="STEPS",
+                    help="train this many env steps on the default reward first, then --steps "
+                         "more on --reward (the same network; fresh reward statistics)")
     ap.add_argument("--out", type=Path, default=None,
                     help="write everything under this directory instead of the repository")
     ap.add_argument("--compare-vec-envs", type=int, default=0, metavar="STEPS",
                     help="only measure PPO on our SB3 adapter against SB3's DummyVecEnv")
     args = ap.parse_args(argv)
+    social = args.reward == "social"
+    if args.seed is None:
+        args.seed = 920_000 if social else 900_000
+    name = "ppo_social" if social else "ppo"
     if args.compare_vec_envs:
         import torch
 
@@ -203,33 +233,59 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(1)
     base = args.out or ROOT
-    venv = SB3VecEnv.for_scenarios(SCENARIOS, args.envs, normalize_actions=True)
-    venv.seed(args.seed)
-    vecnorm = VecNormalize(VecMonitor(venv), norm_obs=True, norm_reward=True, clip_obs=10.0)
-    model = PPO("MlpPolicy", vecnorm, n_steps=256, batch_size=2048, n_epochs=10,
-                learning_rate=3e-4, gamma=0.99, gae_lambda=0.95, ent_coef=0.0,
-                policy_kwargs={"net_arch": [64, 64]}, seed=args.seed % 2**31, device="cpu",
-                verbose=0)
+
+    def training_env(reward: str, seed: int):
+        venv = SB3VecEnv.for_scenarios(SCENARIOS, args.envs, normalize_actions=True,
+                                       reward=reward)
+        venv.seed(seed)
+        return VecNormalize(VecMonitor(venv), norm_obs=True, norm_reward=True, clip_obs=10.0)
+
+    # the warm start's episodes come from generators seed + i, the rest from seed + 5000 + i
+    phases = ([("default", args.warm_start_steps, args.seed)] if args.warm_start_steps else [])
+    phases.append((args.reward, args.steps, args.seed + 5000 if phases else args.seed))
+    model, vecnorm, warm_steps = None, None, None
     curve = _callback_class()()
     t0 = time.perf_counter()
-    model.learn(total_timesteps=args.steps, callback=curve)
+    for reward, steps, seed in phases:
+        fresh = training_env(reward, seed)
+        if model is None:
+            model = PPO("MlpPolicy", fresh, n_steps=256, batch_size=2048, n_epochs=10,
+                        learning_rate=3e-4, gamma=0.99, gae_lambda=0.95, ent_coef=0.0,
+                        policy_kwargs={"net_arch": [64, 64]}, seed=args.seed % 2**31,
+                        device="cpu", verbose=0)
+            model.learn(total_timesteps=steps, callback=curve)
+        else:  # same network, observation statistics carried on, reward statistics afresh
+            fresh.obs_rms = vecnorm.obs_rms
+            warm_steps = model.num_timesteps
+            model.set_env(fresh)
+            model.learn(total_timesteps=steps, callback=curve, reset_num_timesteps=False)
+        vecnorm = fresh
     wall = time.perf_counter() - t0
     vecnorm.training = False
     facts = {"env_steps": int(model.num_timesteps), "wall_s": round(wall, 1),
              "scenarios": list(SCENARIOS), "envs_per_scenario": args.envs,
-             "training_seed": args.seed, "reward": "the env's AV reward (merge_marl.sim.rewards)",
+             "training_seed": args.seed,
+             "warm_start": ({"reward": "default", "env_steps": warm_steps,
+                             "then_seed": args.seed + 5000} if warm_steps else None),
+             "reward": (f"the env's AV reward, reward={args.reward!r} "
+                        "(merge_marl.sim.rewards)"),
              "algorithm": "stable-baselines3 PPO, MlpPolicy [64, 64] tanh, VecNormalize",
-             "action_box": "unit box, merge_marl.sim.road.scale_action"}
-    export(model, vecnorm, base / "policies" / "ppo_weights.npz", facts)
-    golden(model, vecnorm, base / "tests" / "data" / "ppo_golden.npz")
-    csv_path = base / "results" / "ppo_training.csv"
+             "action_box": "unit box, merge_marl.sim.road.scale_action",
+             "versions": library_versions()}
+    export(model, vecnorm, base / "policies" / f"{name}_weights.npz", facts)
+    golden(model, vecnorm, base / "tests" / "data" / f"{name}_golden.npz")
+    csv_path = base / "results" / f"{name}_training.csv"
     csv_path.parent.mkdir(parents=True, exist_ok=True)
     with open(csv_path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=["steps", "episodes", "return", "merge_rate",
                                           "collision_rate"])
         w.writeheader()
         w.writerows(curve.rows)
-    figure(curve.rows, base / "docs" / "figures" / "ppo_training.png")
+    title = f"PPO, reward={args.reward!r}, on merge_v3"
+    if args.warm_start_steps:
+        title += f" (the default reward for the first {args.warm_start_steps:,} steps, dashed)"
+    figure(curve.rows, base / "docs" / "figures" / f"{name}_training.png", name=title,
+           switch_at=warm_steps)
     last = curve.rows[-5:]
     print(json.dumps(facts))
     print(f"last rollouts: merge rate {np.mean([r['merge_rate'] for r in last]):.3f}, "

@@ -122,11 +122,13 @@ def test_comfort_bound_violation_at_one_step():
     bad = make_traj([-100.0, -50.0, -20.0], [10.0] * 3, a_bad)
     assert not compute(bad)["comfortable"]
     assert compute(bad)["comfort_violations"] == 3
+    assert compute(bad)["av_comfortable"]  # an MV's brake: the AV itself stayed comfortable
     # jerk only: 0 -> 0.42 m/s^2 in one step is 4.2 m/s^3 >= 4.13, acceleration in bounds
     a_jerk = a.copy()
     a_jerk[10:, 0] = 0.42
     jerky = make_traj([-100.0, -50.0, -20.0], [10.0] * 3, a_jerk)
     assert not compute(jerky)["comfortable"] and compute(jerky)["comfort_violations"] == 1
+    assert not compute(jerky)["av_comfortable"]  # column 0 is the AV's
     a_mild = a.copy()
     a_mild[10:, 0] = 0.41  # 4.1 m/s^3 < 4.13
     assert compute(make_traj([-100.0, -50.0, -20.0], [10.0] * 3, a_mild))["comfortable"]

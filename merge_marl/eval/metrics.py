@@ -147,6 +147,14 @@ def comfortable(traj: Trajectory) -> bool:
     return comfort_violations(traj) == 0
 
 
+def av_comfortable(traj: Trajectory) -> bool:
+    """True iff the comfort bounds of :func:`comfortable` held throughout for the ramp
+    vehicles alone (the AVs of a Table II episode): the AV's own comfort, which the MVs'
+    reactions do not decide."""
+    ramp = ~traj.mv_columns
+    return _violations(traj.a[:, ramp], np.abs(jerk(traj)[:, ramp])) == 0
+
+
 def min_accel_av(traj: Trajectory) -> float:
     """The AV's lowest applied longitudinal acceleration (m/s^2) over the episode (rows 1..:
     the accelerations of the steps taken); NaN without a step."""
@@ -480,6 +488,9 @@ METRIC_INFO: dict[str, dict[str, Any]] = {
                                    "throughout, every vehicle"},
     "comfort_violations": {"unit": "count", "better": "lower",
                            "description": "(step, vehicle) samples outside the comfort bounds"},
+    "av_comfortable": {"unit": "bool", "better": "higher",
+                       "description": "the comfort bounds of 'comfortable' held throughout for "
+                                      "the AV(s) alone"},
     "solver_failures": {"unit": "count", "better": "lower",
                         "description": "the AV policy's solver failures"},
     "decision_ms_median": {"unit": "ms", "better": "lower",
@@ -566,6 +577,7 @@ def compute(traj: Trajectory, counterfactual: Trajectory | None = None
         "style_error": style_error(traj),
         "comfortable": comfortable(traj),
         "comfort_violations": comfort_violations(traj),
+        "av_comfortable": av_comfortable(traj),
         "solver_failures": solver_failures(traj),
         "decision_ms_median": decision_ms_median(traj),
         "decision_ms_p95": decision_ms_p95(traj),
