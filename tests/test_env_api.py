@@ -125,3 +125,25 @@ def test_random_family_agents_subset_of_possible():
         assert set(env.agents) <= set(env.possible_agents)
         assert len(env.possible_agents) == 11
     assert len(counts) > 1
+
+
+def test_the_action_dicts_order_does_not_matter():
+    """The step reads a dict built in the roster's order in one conversion, any other order
+    agent by agent: the same episode either way (inflow: agents join and leave)."""
+    import merge_marl
+
+    runs = []
+    for reverse in (False, True):
+        env = merge_marl.parallel_env("inflow-25", max_cycles=300)
+        env.reset(seed=4)
+        rng = np.random.default_rng(4)
+        states = []
+        while env.agents:
+            agents = env.agents[::-1] if reverse else env.agents
+            values = rng.uniform(-1.0, 1.0, (len(env.agents), 2)).astype(np.float32)
+            by_agent = dict(zip(env.agents, values, strict=True))
+            env.step({a: by_agent[a] for a in agents})
+            states.append(env.state())
+        runs.append(np.array(states))
+    assert len(runs[0]) == 300
+    np.testing.assert_array_equal(runs[0], runs[1])

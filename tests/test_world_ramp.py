@@ -155,9 +155,12 @@ def test_fused_observations_equal_the_two_builders():
         mv, av = observations(w, egos, np.float32)
         assert np.array_equal(mv, mv_observations(w, np.float32))
         assert np.array_equal(av, av_observations(w, np.float32, egos))
-        none, av_only = observations(w, egos, mvs=False)
+        none, av_only = observations(w, egos, mv_slots=np.empty(0, dtype=np.int64))
         assert none.shape == (1, 0, mv.shape[2])
         assert np.array_equal(av_only, av_observations(w, egos=egos))
+        some = np.array([i for i in range(w.n_slots) if i % 3 != 1][::-1], dtype=np.int64)
+        picked, _ = observations(w, egos, np.float32, mv_slots=some)  # rows of the full layout
+        assert np.array_equal(picked[0], mv[0, some])
         env.step({a: env.action_space(a).sample() * 0 for a in env.agents})
         steps += 1
     assert steps > 50

@@ -514,8 +514,9 @@ class MergeParallelEnv(ParallelEnv):
         every one is two floats (the common case), else agent by agent (:meth:`_fill`)."""
         agents = self._acting
         if self._fill_fast:
-            try:
-                values = np.array([actions[a] for a in agents])
+            try:  # a dict built in the roster's order (the usual comprehension): its values
+                values = np.array(list(actions.values()) if list(actions) == agents else
+                                  [actions[a] for a in agents])
             except (TypeError, ValueError):  # ragged or not numeric: the per-agent path
                 values = None
             if values is not None and values.shape == (len(agents), 2) and \
@@ -557,17 +558,20 @@ class MergeParallelEnv(ParallelEnv):
                 self._roster_key is None or vehicles != self._roster_key):
             slots = [self._slot[a] for a in vehicles]
             kinds = [int(self._kind[i]) for i in slots]
-            mvs = [(a, i) for a, i, k in zip(vehicles, slots, kinds, strict=True) if k == KIND_MV]
+            mvs = [a for a, k in zip(vehicles, kinds, strict=True) if k == KIND_MV]
+            mv_slots = np.array([i for i, k in zip(slots, kinds, strict=True) if k == KIND_MV],
+                                dtype=np.int64)
             ramp = [a for a, k in zip(vehicles, kinds, strict=True) if k != KIND_MV]
             egos = np.array([[self._slot[a] for a in ramp]], dtype=np.int64)
-            self._roster_key, self._roster = vehicles, (mvs, ramp, egos)
-        mvs, ramp, egos = self._roster
+            self._roster_key, self._roster = vehicles, (mvs, mv_slots, ramp, egos)
+        mvs, mv_slots, ramp, egos = self._roster
         obs: dict[str, np.ndarray] = {}
-        mv, av = self._observations(egos, np.float32, bool(mvs))
+        # only the observed MVs' rows (an inflow world has a slot for every vehicle)
+        mv, av = self._observations(egos, np.float32, mv_slots)
         if mvs:
             mv = mv[0]
-            for a, i in mvs:
-                obs[a] = mv[i]
+            for q, a in enumerate(mvs):
+                obs[a] = mv[q]
         if ramp:
             av = av[0]
             for k, a in enumerate(ramp):
@@ -600,7 +604,7 @@ class MergeParallelEnv(ParallelEnv):
             if a in out:
                 out[a]["clipped"] = count
         # the ramp agents reported: the fixed roster's (every one), or observed ones
-        for a in self._ramp_agents if self._fixed else self._roster[1]:
+        for a in self._ramp_agents if self._fixed else self._roster[2]:
             info = out.get(a)
             if info is not None:  # the fixed roster's vehicle that has not arrived: not merged
                 i = slot[a]

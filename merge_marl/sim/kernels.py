@@ -379,68 +379,95 @@ def _put_neighbour(out, b, i, k, s, v, a, j):
 
 
 @njit(cache=True, inline="always")
-def _adjacent(out, b, i, base, k, n_lanes, s, v, a, lane_leader, lane_follower):
+def _adjacent(out, b, r, i, base, k, n_lanes, s, v, a, lane_leader, lane_follower):
     """Write [lane exists, leader (4), follower (4)] of main lane ``k`` seen from vehicle ``i``
-    at ``out[b, i, base:base + 9]`` (zeros for no such lane)."""
+    at ``out[b, r, base:base + 9]`` (zeros for no such lane)."""
     if 0 <= k < n_lanes:
-        out[b, i, base] = 1.0
-        _put_neighbour(out, b, i, base + 1, s, v, a, lane_leader[b, i, k])
-        _put_neighbour(out, b, i, base + 5, s, v, a, lane_follower[b, i, k])
+        out[b, r, base] = 1.0
+        _put_neighbour(out, b, r, base + 1, s, v, a, lane_leader[b, i, k])
+        _put_neighbour(out, b, r, base + 5, s, v, a, lane_follower[b, i, k])
     else:
         for q in range(9):
-            out[b, i, base + q] = 0.0
+            out[b, r, base + q] = 0.0
+
+
+@njit(cache=True, inline="always")
+def _mv_observation(out, b, r, i, s, v, a, y, active, ramp, merged, leader, follower, n_lanes,
+                    lane, lane_leader, lane_follower, v_min, cands, n):
+    """Write the MV observation of slot ``i`` of row ``b`` at ``out[b, r]`` (a ramp slot:
+    zeros; :func:`mv_observations`); ``cands[:n]``: the row's active ramp vehicles."""
+    D = out.shape[2]
+    if ramp[b, i]:
+        for q in range(D):
+            out[b, r, q] = 0.0
+        return
+    out[b, r, 0] = s[b, i]
+    out[b, r, 1] = v[b, i]
+    out[b, r, 2] = a[b, i]
+    if n_lanes[b] > 1 and active[b, i]:  # its lane's (one changing: the other
+        k = lane[b, i]                     # lane's are in the adjacent fields)
+        _put_neighbour(out, b, r, 3, s, v, a, lane_leader[b, i, k])
+        _put_neighbour(out, b, r, 7, s, v, a, lane_follower[b, i, k])
+    else:
+        _put_neighbour(out, b, r, 3, s, v, a, leader[b, i])
+        _put_neighbour(out, b, r, 7, s, v, a, follower[b, i])
+    c = watched(s, v, y, active, merged, n_lanes, b, i, cands, n, v_min)
+    if c >= 0:
+        signal = 0.0 if merged[b, c] else 1.0
+        out[b, r, 11] = s[b, c]
+        out[b, r, 12] = v[b, c]
+        out[b, r, 13] = a[b, c]
+        out[b, r, 14] = y[b, c]
+        out[b, r, 15] = signal
+        out[b, r, 16] = 1.0 - signal
+    else:
+        for q in range(11, 17):
+            out[b, r, q] = 0.0
+    k = lane[b, i] if active[b, i] else -1
+    out[b, r, 17] = max(k, 0)
+    out[b, r, 18] = y[b, i]
+    if k < 0:  # not on the road: no lanes beside it
+        for q in range(19, 37):
+            out[b, r, q] = 0.0
+        return
+    _adjacent(out, b, r, i, 19, k + 1, n_lanes[b], s, v, a, lane_leader, lane_follower)
+    _adjacent(out, b, r, i, 28, k - 1, n_lanes[b], s, v, a, lane_leader, lane_follower)
 
 
 @njit(cache=True)
 def mv_observations(s, v, a, y, active, ramp, merged, leader, follower, n_lanes, lane,
                     lane_leader, lane_follower, v_min, out):
     """Fill ``out`` ``(B, N, MV_OBS_DIM)`` with the MV observation of every main-road slot (ramp
-    slots: zeros). The "AV" fields are those of the vehicle's :func:`challenger` (on several
-    lanes, of a vehicle outside lane 0: the nearest signalling ramp vehicle,
-    :func:`_nearest_signalling`; zeros for a vehicle not on the road: one that has left keeps
-    its own last state, with no neighbours); then its lane, its lateral position and the leader
-    and follower of the lanes to its left and right (relative to its centre lane)."""
+    slots: zeros). The "AV" fields are those of the ramp vehicle it :func:`watched`: its
+    :func:`challenger` (on several lanes, of a vehicle outside lane 0: the nearest signalling
+    ramp vehicle, :func:`_nearest_signalling`; zeros for a vehicle not on the road: one that
+    has left keeps its own last state, with no neighbours); then its lane, its lateral
+    position and the leader and follower of the lanes to its left and right (relative to its
+    centre lane)."""
     B, N = s.shape
-    D = out.shape[2]
     cands = np.empty(N, dtype=np.int64)
     for b in range(B):
         n = ramp_candidates(active, ramp, b, cands)
         for i in range(N):
-            if ramp[b, i]:
-                for q in range(D):
-                    out[b, i, q] = 0.0
-                continue
-            out[b, i, 0] = s[b, i]
-            out[b, i, 1] = v[b, i]
-            out[b, i, 2] = a[b, i]
-            if n_lanes[b] > 1 and active[b, i]:  # its lane's (one changing: the other
-                k = lane[b, i]                     # lane's are in the adjacent fields)
-                _put_neighbour(out, b, i, 3, s, v, a, lane_leader[b, i, k])
-                _put_neighbour(out, b, i, 7, s, v, a, lane_follower[b, i, k])
-            else:
-                _put_neighbour(out, b, i, 3, s, v, a, leader[b, i])
-                _put_neighbour(out, b, i, 7, s, v, a, follower[b, i])
-            c = watched(s, v, y, active, merged, n_lanes, b, i, cands, n, v_min)
-            if c >= 0:
-                signal = 0.0 if merged[b, c] else 1.0
-                out[b, i, 11] = s[b, c]
-                out[b, i, 12] = v[b, c]
-                out[b, i, 13] = a[b, c]
-                out[b, i, 14] = y[b, c]
-                out[b, i, 15] = signal
-                out[b, i, 16] = 1.0 - signal
-            else:
-                for q in range(11, 17):
-                    out[b, i, q] = 0.0
-            k = lane[b, i] if active[b, i] else -1
-            out[b, i, 17] = max(k, 0)
-            out[b, i, 18] = y[b, i]
-            if k < 0:  # not on the road: no lanes beside it
-                for q in range(19, 37):
-                    out[b, i, q] = 0.0
-                continue
-            _adjacent(out, b, i, 19, k + 1, n_lanes[b], s, v, a, lane_leader, lane_follower)
-            _adjacent(out, b, i, 28, k - 1, n_lanes[b], s, v, a, lane_leader, lane_follower)
+            _mv_observation(out, b, i, i, s, v, a, y, active, ramp, merged, leader, follower,
+                            n_lanes, lane, lane_leader, lane_follower, v_min, cands, n)
+
+
+@njit(cache=True)
+def mv_observation_slots(s, v, a, y, active, ramp, merged, leader, follower, n_lanes, lane,
+                         lane_leader, lane_follower, slots, v_min, out):
+    """Fill ``out`` ``(B, K, MV_OBS_DIM)`` with the MV observations of slots ``slots`` ``(K,)``
+    of every row, ``out[b, q]`` that of slot ``slots[q]``: rows of :func:`mv_observations`,
+    without the work on the slots nobody reads (an inflow episode has a slot for every vehicle
+    of the episode, most of them not on the road)."""
+    B, N = s.shape
+    cands = np.empty(N, dtype=np.int64)
+    for b in range(B):
+        n = ramp_candidates(active, ramp, b, cands)
+        for q in range(slots.shape[0]):
+            _mv_observation(out, b, q, slots[q], s, v, a, y, active, ramp, merged, leader,
+                            follower, n_lanes, lane, lane_leader, lane_follower, v_min, cands,
+                            n)
 
 
 @njit(cache=True)
@@ -493,12 +520,12 @@ def av_observations(s, v, a, y, active, ramp, merged, kind, number, ramp_leader,
 @njit(cache=True)
 def observations(s, v, a, y, active, ramp, merged, leader, follower, n_lanes, lane,
                  lane_leader, lane_follower, kind, number, ramp_leader, conv_length, egos,
-                 n_slots, v_min, mv_out, av_out):
-    """:func:`mv_observations` into ``mv_out`` (skipped when it has no slots, ``(B, 0, D)``) and
-    :func:`av_observations` of ``egos`` into ``av_out``, in one call (the PettingZoo env's: a
-    call from Python costs about as much as one row's work)."""
-    if mv_out.shape[1] == s.shape[1]:
-        mv_observations(s, v, a, y, active, ramp, merged, leader, follower, n_lanes, lane,
-                        lane_leader, lane_follower, v_min, mv_out)
+                 n_slots, v_min, mv_slots, mv_out, av_out):
+    """:func:`mv_observation_slots` of ``mv_slots`` ``(K,)`` into ``mv_out`` ``(B, K, D)``
+    (nothing for ``K = 0``) and :func:`av_observations` of ``egos`` into ``av_out``, in one call
+    (the PettingZoo env's: a call from Python costs about as much as one row's work)."""
+    if mv_slots.shape[0] > 0:
+        mv_observation_slots(s, v, a, y, active, ramp, merged, leader, follower, n_lanes, lane,
+                             lane_leader, lane_follower, mv_slots, v_min, mv_out)
     av_observations(s, v, a, y, active, ramp, merged, kind, number, ramp_leader, conv_length,
                     egos, n_slots, v_min, av_out)

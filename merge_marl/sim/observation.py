@@ -109,29 +109,32 @@ def av_observations(world: World, dtype: type = np.float64,
 def observer(world: World) -> Callable[..., tuple[np.ndarray, np.ndarray]]:
     """:func:`observations` bound to ``world``'s arrays, which the core updates in place and never
     replaces (the PettingZoo env's per-step call, without looking them up at every step):
-    ``observe(egos, dtype=np.float64, mvs=True)``."""
+    ``observe(egos, dtype=np.float64, mv_slots=None)``."""
     w = world
     arrays = (w.s, w.v, w.a, w.y, w.active, w.ramp, w.merged, w.leader, w.follower, w.n_lanes,
               w.lane, w.lane_leader, w.lane_follower, w.kind, w.number, w.ramp_leader,
               w.conv_length)
     B, N = w.s.shape
+    every = np.arange(N, dtype=np.int64)
 
     def observe(egos: np.ndarray, dtype: type = np.float64,
-                mvs: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        mv = np.empty((B, N if mvs else 0, MV_OBS_DIM), dtype=dtype)
+                mv_slots: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        slots = every if mv_slots is None else mv_slots
+        mv = np.empty((B, slots.shape[0], MV_OBS_DIM), dtype=dtype)
         av = np.empty((B, egos.shape[1], AV_OBS_DIM), dtype=dtype)
-        kernels.observations(*arrays, egos, AV_SLOTS, games.V_MIN, mv, av)
+        kernels.observations(*arrays, egos, AV_SLOTS, games.V_MIN, slots, mv, av)
         return mv, av
 
     return observe
 
 
 def observations(world: World, egos: np.ndarray, dtype: type = np.float64,
-                 mvs: bool = True) -> tuple[np.ndarray, np.ndarray]:
+                 mv_slots: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Both layouts in one compiled call: ``(mv_observations(world, dtype), av_observations(world,
-    dtype, egos))``, the first ``(B, 0, MV_OBS_DIM)`` with ``mvs=False``. ``egos`` ``(B, E)``
-    C-contiguous int64 slot indices (-1: zeros)."""
-    return observer(world)(egos, dtype, mvs)
+    dtype, egos))``; with ``mv_slots`` ``(K,)`` (C-contiguous int64) the first holds only those
+    slots' MV observations, ``(B, K, MV_OBS_DIM)``, row ``q`` slot ``mv_slots[q]`` (none:
+    ``K = 0``). ``egos`` ``(B, E)`` C-contiguous int64 slot indices (-1: zeros)."""
+    return observer(world)(egos, dtype, mv_slots)
 
 
 def slot_agent(obs_id: float) -> str:
