@@ -1,7 +1,7 @@
-"""Fresh-seed evaluation of the learned AV policies beside EGT: issue 24's targets for
-``ppo-social``.
+"""Fresh-seed evaluation of learned AV policies beside EGT: issue 24's targets for a socially
+trained one (docs/rl.md).
 
-    python benchmarks/eval_learned.py --policies ppo-social ppo egt \\
+    python benchmarks/eval_learned.py --policies ppo egt \\
         --first-seed 131000 --seeds 100 --random-first-seed 130000 --random-seeds 1000 \\
         --workers 2 --json results/eval_learned.json
 
@@ -81,7 +81,7 @@ def markdown(table: dict) -> str:
 
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--policies", nargs="+", default=["ppo-social", "ppo", "egt"])
+    ap.add_argument("--policies", nargs="+", default=["ppo", "egt"])
     ap.add_argument("--first-seed", type=int, required=True)
     ap.add_argument("--seeds", type=int, default=100)
     ap.add_argument("--random-first-seed", type=int, required=True)

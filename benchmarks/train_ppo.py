@@ -1,5 +1,5 @@
-"""Train the shipped ``ppo`` and ``ppo-social`` AV policies: Stable-Baselines3 PPO on the batched
-vector env.
+"""Train the shipped ``ppo`` AV policy, or one on the social reward (``ppo-social``, tried and not
+shipped: docs/rl.md): Stable-Baselines3 PPO on the batched vector env.
 
     pip install -e ".[rl]"        # stable-baselines3 and torch (CPU is enough)
     python benchmarks/train_ppo.py --steps 6000000      # ppo (the env's default reward)
@@ -83,6 +83,26 @@ def library_versions() -> dict[str, str]:
     for dist in ("stable-baselines3", "torch", "numpy", "gymnasium", "numba"):
         out[dist] = version(dist)
     return out
+
+
+def load_policy(model, vecnorm, path: Path, log_std: float) -> None:
+    """Start ``model`` from the policy of an exported weights file (:func:`export`'s layout):
+    the MLP and the action layer, the observation statistics (kept nearly fixed: a large
+    count), and ``log_std``; the value network keeps its fresh initialisation."""
+    import torch
+
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    pol = model.policy
+    layers = [m for m in pol.mlp_extractor.policy_net if hasattr(m, "weight")]
+    with torch.no_grad():
+        for k, lin in enumerate([*layers, pol.action_net]):
+            lin.weight.copy_(torch.as_tensor(arrays[f"W{k}"], dtype=lin.weight.dtype))
+            lin.bias.copy_(torch.as_tensor(arrays[f"b{k}"], dtype=lin.bias.dtype))
+        pol.log_std.fill_(log_std)
+    vecnorm.obs_rms.mean = arrays["obs_mean"].copy()
+    vecnorm.obs_rms.var = arrays["obs_var"].copy()
+    vecnorm.obs_rms.count = 1e7
 
 
 def export(model, vecnorm, path: Path, facts: dict) -> None:
@@ -206,6 +226,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="training generator seed (default 900000; 920000 with --reward social)")
     ap.add_argument("--reward", choices=("default", "social"), default="default",
                     help="the env's reward option: default (ppo) or social (ppo-social)")
+    ap.add_argument("--init-from", type=Path, default=None, metavar="NPZ",
+                    help="start from a shipped policy's weights and observation statistics "
+                         "(e.g. policies/ppo_weights.npz; the value network starts afresh)")
+    ap.add_argument("--init-log-std", type=float, default=-1.0,
+                    help="with --init-from: the Gaussian's log std to start from")
+    ap.add_argument("--learning-rate", type=float, default=3e-4)
     ap.add_argument("--warm-start-steps", type=int, default=0, metavar="STEPS",
                     help="train this many env steps on the default reward first, then --steps "
                          "more on --reward (the same network; fresh reward statistics)")
@@ -250,9 +276,11 @@ def main(argv: list[str] | None = None) -> int:
         fresh = training_env(reward, seed)
         if model is None:
             model = PPO("MlpPolicy", fresh, n_steps=256, batch_size=2048, n_epochs=10,
-                        learning_rate=3e-4, gamma=0.99, gae_lambda=0.95, ent_coef=0.0,
-                        policy_kwargs={"net_arch": [64, 64]}, seed=args.seed % 2**31,
-                        device="cpu", verbose=0)
+                        learning_rate=args.learning_rate, gamma=0.99, gae_lambda=0.95,
+                        ent_coef=0.0, policy_kwargs={"net_arch": [64, 64]},
+                        seed=args.seed % 2**31, device="cpu", verbose=0)
+            if args.init_from:
+                load_policy(model, fresh, args.init_from, args.init_log_std)
             model.learn(total_timesteps=steps, callback=curve)
         else:  # same network, observation statistics carried on, reward statistics afresh
             fresh.obs_rms = vecnorm.obs_rms
@@ -265,6 +293,9 @@ def main(argv: list[str] | None = None) -> int:
     facts = {"env_steps": int(model.num_timesteps), "wall_s": round(wall, 1),
              "scenarios": list(SCENARIOS), "envs_per_scenario": args.envs,
              "training_seed": args.seed,
+             "init_from": (None if args.init_from is None else
+                           {"weights": args.init_from.name, "log_std": args.init_log_std}),
+             "learning_rate": args.learning_rate,
              "warm_start": ({"reward": "default", "env_steps": warm_steps,
                              "then_seed": args.seed + 5000} if warm_steps else None),
              "reward": (f"the env's AV reward, reward={args.reward!r} "

@@ -156,3 +156,28 @@ def test_supersuit_parameter_shared_route_runs():
     model = sb3.PPO("MlpPolicy", venv, n_steps=16, batch_size=32, device="cpu")
     model.learn(total_timesteps=192)
     assert model.num_timesteps >= 192
+
+
+@pytest.mark.rl
+def test_training_is_reproducible_bit_for_bit(tmp_path):
+    """benchmarks/train_ppo.py twice from the same seed (a small budget, the warm start and the
+    switch to the social reward included): the same network, bit for bit (issue 24: a retrain
+    from the same seed lands on the reported model)."""
+    _sb3()
+    import importlib.util
+    import sys
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "train_ppo.py"
+    spec = importlib.util.spec_from_file_location("train_ppo_under_test", path)
+    train = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = train
+    spec.loader.exec_module(train)
+    weights = []
+    for run in ("a", "b"):
+        train.main(["--reward", "social", "--warm-start-steps", "8192", "--steps", "8192",
+                    "--envs", "2", "--out", str(tmp_path / run)])
+        with np.load(tmp_path / run / "policies" / "ppo_social_weights.npz") as z:
+            weights.append({k: z[k] for k in z.files if k != "facts"})
+    assert weights[0].keys() == weights[1].keys() and len(weights[0]) >= 6
+    for k in weights[0]:
+        np.testing.assert_array_equal(weights[0][k], weights[1][k], err_msg=k)
