@@ -209,9 +209,10 @@ def _unpack_kernel(per_mv, per_av, lo, hi, mv_rows, av_rows, out):  # pragma: no
                 out[r, b - lo, k] = x
 
 
-# not cached on disk: it inlines merge_marl.sim.rewards.vehicle_reward, and Numba's cache does not
-# notice a change in a function from another module
-@njit(cache=False)
+# cached on disk like every kernel: it inlines merge_marl.sim.rewards' functions, and the cache
+# guard (merge_marl._numba_cache) clears the cache when any source changes (uncached, its 15 s
+# compile was paid by every process that built a vector env)
+@njit(cache=True)
 def _outcome_kernel(s, v, a, y, active, ramp, merged_all, n_lanes, a_before, merged_before,
                     merged, crashed, collided, merge_failed, step_count, horizon, resetting,
                     social, cands, scratch, reward, terminated,
