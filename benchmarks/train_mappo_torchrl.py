@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import time
 import warnings
 from pathlib import Path
@@ -37,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 import merge_marl
+from merge_marl.eval.provenance import library_versions
 
 GROUPS = ("av", "mv")
 GROUP = "av"  # the trained kind: set by --group
@@ -174,9 +174,7 @@ def evaluate(actor, scenario: str, duration_s: float, seeds: list[int],
 
 
 def train(args: argparse.Namespace) -> dict:
-    import tensordict
     import torch
-    import torchrl
     from torchrl.collectors import Collector
     from torchrl.data.replay_buffers import ReplayBuffer
     from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
@@ -234,9 +232,7 @@ def train(args: argparse.Namespace) -> dict:
     untrained = evaluate(actor, args.scenario, args.duration_s, args.eval_seeds,
                          args.av_policy)
     return {"args": {k: v for k, v in vars(args).items() if k != "out"},
-            "versions": {"torch": torch.__version__, "torchrl": torchrl.__version__,
-                         "tensordict": tensordict.__version__,
-                         "merge_marl": merge_marl.__version__, "python": platform.python_version()},
+            "versions": library_versions(("torch", "torchrl", "tensordict")),
             "curve": curve, "train_seconds": time.perf_counter() - t0,
             "eval": {"trained": trained, "untrained": untrained}}
 

@@ -37,6 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
+from merge_marl.eval.provenance import library_versions
+
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ("S1", "S2", "S3", "random")
 
@@ -70,19 +72,6 @@ def _callback_class():
                 self._ended = []
 
     return Curve
-
-
-def library_versions() -> dict[str, str]:
-    """The versions of the libraries a training run depends on (recorded with the weights)."""
-    import platform
-    from importlib.metadata import version
-
-    import merge_marl
-
-    out = {"python": platform.python_version(), "merge-marl": merge_marl.__version__}
-    for dist in ("stable-baselines3", "torch", "numpy", "gymnasium", "numba"):
-        out[dist] = version(dist)
-    return out
 
 
 def load_policy(model, vecnorm, path: Path, log_std: float) -> None:
@@ -302,7 +291,8 @@ def main(argv: list[str] | None = None) -> int:
                         "(merge_marl.sim.rewards)"),
              "algorithm": "stable-baselines3 PPO, MlpPolicy [64, 64] tanh, VecNormalize",
              "action_box": "unit box, merge_marl.sim.road.scale_action",
-             "versions": library_versions()}
+             "versions": library_versions(("stable-baselines3", "torch", "numpy", "gymnasium",
+                                           "numba"))}
     export(model, vecnorm, base / "policies" / f"{name}_weights.npz", facts)
     golden(model, vecnorm, base / "tests" / "data" / f"{name}_golden.npz")
     csv_path = base / "results" / f"{name}_training.csv"

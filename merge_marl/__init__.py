@@ -22,6 +22,7 @@ def _guard_numba_cache() -> None:
 
 _guard_numba_cache()
 
+
 def _register_gymnasium() -> None:
     from merge_marl.envs import register_gymnasium
 

@@ -12,7 +12,7 @@ import functools
 import math
 import operator
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
@@ -59,6 +59,16 @@ def _as_floats(agent: str, action: Any) -> list[float]:
         return np.asarray(action, dtype=np.float64).reshape(-1).tolist()
     except (TypeError, ValueError):
         raise ValueError(f"action for agent {agent!r} is not numeric: {action!r}") from None
+
+
+class _Observed(NamedTuple):
+    """Who one observation call serves: the MV ids and their slots, the ramp vehicles' ids and
+    their slots as the ``(1, E)`` egos array."""
+
+    mvs: list[str]
+    mv_slots: np.ndarray
+    ramp: list[str]
+    egos: np.ndarray
 
 
 def _picker(slots: list[int]) -> Callable[[list], tuple]:
@@ -563,7 +573,7 @@ class MergeParallelEnv(ParallelEnv):
                                 dtype=np.int64)
             ramp = [a for a, k in zip(vehicles, kinds, strict=True) if k != KIND_MV]
             egos = np.array([[self._slot[a] for a in ramp]], dtype=np.int64)
-            self._roster_key, self._roster = vehicles, (mvs, mv_slots, ramp, egos)
+            self._roster_key, self._roster = vehicles, _Observed(mvs, mv_slots, ramp, egos)
         mvs, mv_slots, ramp, egos = self._roster
         obs: dict[str, np.ndarray] = {}
         # only the observed MVs' rows (an inflow world has a slot for every vehicle)
@@ -604,7 +614,7 @@ class MergeParallelEnv(ParallelEnv):
             if a in out:
                 out[a]["clipped"] = count
         # the ramp agents reported: the fixed roster's (every one), or observed ones
-        for a in self._ramp_agents if self._fixed else self._roster[2]:
+        for a in self._ramp_agents if self._fixed else self._roster.ramp:
             info = out.get(a)
             if info is not None:  # the fixed roster's vehicle that has not arrived: not merged
                 i = slot[a]

@@ -35,17 +35,40 @@ def bootstrap_ci(values: Iterable[Any], seed: int = 0, n_boot: int = N_BOOT,
         return (float("nan"), float("nan"))
     if x.size == 1 or np.all(x == x[0]):
         return (float(x[0]), float(x[0]))
-    if not 0 < confidence < 1:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+    check_confidence(confidence)
     rng = np.random.default_rng(seed)
     means = np.empty(n_boot)
     chunk = max(1, 2_000_000 // x.size)  # bound the index matrix's memory
     for start in range(0, n_boot, chunk):
         stop = min(n_boot, start + chunk)
         means[start:stop] = x[rng.integers(0, x.size, (stop - start, x.size))].mean(axis=1)
-    tail = (1.0 - confidence) / 2.0 * 100.0
-    lo, hi = np.percentile(means, [tail, 100.0 - tail])
+    lo, hi = percentile_interval(means, confidence)
     return (float(lo), float(hi))
+
+
+def check_confidence(confidence: float) -> None:
+    """A ``ValueError`` unless ``0 < confidence < 1``."""
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+
+
+def percentile_interval(replicates: np.ndarray, confidence: float = CONFIDENCE
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """The percentile interval of bootstrap ``replicates`` (resamples along axis 0): their
+    ``(1 - confidence) / 2`` and ``(1 + confidence) / 2`` quantiles, ``numpy.percentile``'s
+    linear interpolation (as ``arch``'s ``conf_int(method="percentile")``, which rliable calls).
+    The one home of the interval: :func:`bootstrap_ci` and :mod:`merge_marl.eval.rliable_stats`."""
+    check_confidence(confidence)
+    tail = (1.0 - confidence) / 2.0 * 100.0
+    lo, hi = np.percentile(replicates, [tail, 100.0 - tail], axis=0)
+    return lo, hi
+
+
+def json_number(x: Any) -> float | None:
+    """A float, or ``None`` for NaN (strict JSON has no NaN; the std of one value, a statistic
+    without values, are undefined)."""
+    x = float(x)
+    return None if np.isnan(x) else x
 
 
 def summarize(values: Iterable[Any], seed: int = 0, n_boot: int = N_BOOT,

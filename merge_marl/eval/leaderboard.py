@@ -35,7 +35,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from merge_marl.eval.aggregate import episode_values, group_paired, group_summaries
+from merge_marl.eval.aggregate import (
+    episode_values,
+    group_paired,
+    group_summaries,
+    json_number,
+)
 from merge_marl.eval.files import atomic_path, write_atomic
 from merge_marl.eval.provenance import git_commit, machine_info
 from merge_marl.eval.rliable_stats import leaderboard_aggregates
@@ -172,10 +177,7 @@ def is_traffic_scenario(name: str) -> bool:
         return False
 
 
-def _num(x: Any) -> float | None:
-    """A float, or ``None`` for NaN (strict JSON has no NaN; std of one value is undefined)."""
-    x = float(x)
-    return None if math.isnan(x) else x
+_num = json_number  # strict JSON: None for NaN
 
 
 def _json_stats(s: Mapping[str, Any], std: bool = True) -> dict[str, Any]:

@@ -6,6 +6,7 @@ import os
 import platform
 import subprocess
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -36,3 +37,18 @@ def machine_info() -> dict[str, Any]:
             "implementation": sys.implementation.name, "platform": platform.platform()}
 
 
+def library_versions(distributions: Sequence[str]) -> dict[str, str]:
+    """Python's and merge-marl's versions (the package's own ``__version__``: an editable
+    install's metadata can lag it) and each installed distribution's in ``distributions``
+    (``importlib.metadata``; "not installed" for a missing one): what a training run records."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    import merge_marl
+
+    out = {"python": platform.python_version(), "merge-marl": merge_marl.__version__}
+    for dist in distributions:
+        try:
+            out[dist] = version(dist)
+        except PackageNotFoundError:
+            out[dist] = "not installed"
+    return out

@@ -45,12 +45,12 @@ from typing import Any
 
 import numpy as np
 
-#: Bootstrap resamples and seed of every rliable CI (the leaderboard's own CIs use the same,
-#: merge_marl.eval.aggregate.N_BOOT; rliable's own defaults are 50000 for intervals, 2000 for
-#: profiles).
-N_BOOT = 2000
+from merge_marl.eval.aggregate import CONFIDENCE, N_BOOT, json_number, percentile_interval
+
+#: The seed of every rliable CI; resamples and confidence are the leaderboard's own
+#: (merge_marl.eval.aggregate.N_BOOT, CONFIDENCE; rliable's defaults are 50000 resamples for
+#: intervals, 2000 for profiles).
 SEED = 0
-CONFIDENCE = 0.95
 #: Points of a performance profile's tau grid.
 N_TAU = 51
 BETTER = ("lower", "higher")
@@ -218,15 +218,8 @@ def profile_replicates(tasks: Tasks, taus: np.ndarray, draws: Sequence[np.ndarra
     return total / n
 
 
-def percentile_ci(replicates: np.ndarray, confidence: float = CONFIDENCE
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """Percentile interval of ``replicates`` (resamples along axis 0), as ``arch``'s
-    ``conf_int(method="percentile")`` that rliable calls."""
-    if not 0 < confidence < 1:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
-    tail = (1.0 - confidence) / 2.0 * 100.0
-    lo, hi = np.percentile(replicates, [tail, 100.0 - tail], axis=0)
-    return lo, hi
+#: The percentile interval of the replicates (its home: :mod:`merge_marl.eval.aggregate`).
+percentile_ci = percentile_interval
 
 
 def _resamplable(*tasks: Tasks) -> bool:
@@ -284,9 +277,7 @@ def profile_interval(scores: Any, taus: Any, better: str = "higher", n_boot: int
 
 
 # ---------------------------------------------------------------------------- leaderboard
-def _num(x: Any) -> float | None:
-    x = float(x)
-    return None if np.isnan(x) else x
+_num = json_number
 
 
 def _pair(ci: Any) -> list[float | None]:

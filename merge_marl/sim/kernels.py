@@ -395,7 +395,7 @@ def _adjacent(out, b, r, i, base, k, n_lanes, s, v, a, lane_leader, lane_followe
 def _mv_observation(out, b, r, i, s, v, a, y, active, ramp, merged, leader, follower, n_lanes,
                     lane, lane_leader, lane_follower, v_min, cands, n):
     """Write the MV observation of slot ``i`` of row ``b`` at ``out[b, r]`` (a ramp slot:
-    zeros; :func:`mv_observations`); ``cands[:n]``: the row's active ramp vehicles."""
+    zeros; :func:`mv_observation_slots`); ``cands[:n]``: the row's active ramp vehicles."""
     D = out.shape[2]
     if ramp[b, i]:
         for q in range(D):
@@ -435,31 +435,19 @@ def _mv_observation(out, b, r, i, s, v, a, y, active, ramp, merged, leader, foll
 
 
 @njit(cache=True)
-def mv_observations(s, v, a, y, active, ramp, merged, leader, follower, n_lanes, lane,
-                    lane_leader, lane_follower, v_min, out):
-    """Fill ``out`` ``(B, N, MV_OBS_DIM)`` with the MV observation of every main-road slot (ramp
-    slots: zeros). The "AV" fields are those of the ramp vehicle it :func:`watched`: its
-    :func:`challenger` (on several lanes, of a vehicle outside lane 0: the nearest signalling
-    ramp vehicle, :func:`_nearest_signalling`; zeros for a vehicle not on the road: one that
-    has left keeps its own last state, with no neighbours); then its lane, its lateral
-    position and the leader and follower of the lanes to its left and right (relative to its
-    centre lane)."""
-    B, N = s.shape
-    cands = np.empty(N, dtype=np.int64)
-    for b in range(B):
-        n = ramp_candidates(active, ramp, b, cands)
-        for i in range(N):
-            _mv_observation(out, b, i, i, s, v, a, y, active, ramp, merged, leader, follower,
-                            n_lanes, lane, lane_leader, lane_follower, v_min, cands, n)
-
-
-@njit(cache=True)
 def mv_observation_slots(s, v, a, y, active, ramp, merged, leader, follower, n_lanes, lane,
                          lane_leader, lane_follower, slots, v_min, out):
     """Fill ``out`` ``(B, K, MV_OBS_DIM)`` with the MV observations of slots ``slots`` ``(K,)``
-    of every row, ``out[b, q]`` that of slot ``slots[q]``: rows of :func:`mv_observations`,
-    without the work on the slots nobody reads (an inflow episode has a slot for every vehicle
-    of the episode, most of them not on the road)."""
+    of every row, ``out[b, q]`` that of slot ``slots[q]`` (every slot: ``slots = arange(N)``;
+    the PettingZoo env asks for the MVs it reports only: an inflow episode has a slot for every
+    vehicle of the episode, most of them not on the road).
+
+    A ramp slot's observation is zeros. A main-road vehicle's "AV" fields are those of the ramp
+    vehicle it :func:`watched`: its :func:`challenger` (on several lanes, of a vehicle outside
+    lane 0: the nearest signalling ramp vehicle, :func:`_nearest_signalling`; zeros for a
+    vehicle not on the road: one that has left keeps its own last state, with no neighbours);
+    then its lane, its lateral position and the leader and follower of the lanes to its left
+    and right (relative to its centre lane)."""
     B, N = s.shape
     cands = np.empty(N, dtype=np.int64)
     for b in range(B):

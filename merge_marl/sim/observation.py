@@ -85,9 +85,10 @@ def mv_observations(world: World, dtype: type = np.float64) -> np.ndarray:
     float64 and stored as ``dtype`` (float32: what the envs hand out, rounded to nearest)."""
     B, N = world.s.shape
     out = np.empty((B, N, MV_OBS_DIM), dtype=dtype)
-    kernels.mv_observations(world.s, world.v, world.a, world.y, world.active, world.ramp,
-                            world.merged, world.leader, world.follower, world.n_lanes,
-                            world.lane, world.lane_leader, world.lane_follower, games.V_MIN, out)
+    kernels.mv_observation_slots(world.s, world.v, world.a, world.y, world.active, world.ramp,
+                                 world.merged, world.leader, world.follower, world.n_lanes,
+                                 world.lane, world.lane_leader, world.lane_follower,
+                                 np.arange(N, dtype=np.int64), games.V_MIN, out)
     return out
 
 
