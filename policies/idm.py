@@ -1,12 +1,12 @@
 """IDM main-road vehicle policy with a sampled driving style, reacting to the AV, changing lanes
 with MOBIL on several lanes (:mod:`merge_marl.sim.lane_change`).
 
-The arithmetic is :class:`merge_marl.sim.driver_bank.OneDriver` (the compiled reactive IDM and
-response lag the vector env runs for its whole batch); this class adds the MV's own style and the
-reaction
-delay (the MV acts on the observation it received ``reaction_delay`` seconds ago; before that
-much history exists, on its first observation). Its scenario fields: ``reaction_delay``,
-``mv_rule``, ``response_lag`` and the rest of :data:`merge_marl.sim.human.SCENARIO_KWARGS`
+The arithmetic is a 1 x 1 :class:`merge_marl.sim.driver_bank.DriverBank` (the compiled reactive
+IDM and response lag the vector env runs for its whole batch, and the reaction delay: the MV acts
+on the observation it received ``reaction_delay`` seconds ago; before that much history exists,
+on its first observation); this class adds the MV's own style and the policy interface. Its
+scenario fields: ``reaction_delay``, ``mv_rule``, ``response_lag`` and the rest of
+:data:`merge_marl.sim.human.SCENARIO_KWARGS`
 (``mv_lane_rule``: MOBIL's rule). Its action is ``[acceleration, lateral speed]``.
 """
 
@@ -14,8 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from merge_marl.sim.delay import DelayLine
-from merge_marl.sim.driver_bank import OneDriver
+from merge_marl.sim.driver_bank import DriverBank
 from merge_marl.sim.human import SCENARIO_KWARGS
 from merge_marl.sim.idm import IDMParams, driver_config
 from merge_marl.sim.scenario import omega_from_headway
@@ -40,21 +39,21 @@ class IDMPolicy:
         self.params, self.rule = cfg.params, cfg.rule
         self.headway = float(headway)
         self.omega = float(omega_from_headway(headway) if cfg.omega is None else cfg.omega)
-        self._delay = DelayLine(self.params.delay_steps)
-        self._driver = OneDriver(self.params, self.rule, self.headway, self.omega)
+        self._bank = DriverBank(self.params, self.rule, np.full((1, 1), self.headway),
+                                np.full((1, 1), self.omega))
         self.agent: str | None = None
         self.last_decision: dict = {}
 
     def reset(self, agent: str, seed: int | None = None) -> None:
         self.agent = agent
-        self._delay.reset()
-        self._driver.reset()
+        self._bank.start()
         self.last_decision = {}
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        perceived = self._delay.push(obs)
-        accel, reactive, yielding = self._driver(perceived)
-        self.last_decision = {"reactive": bool(reactive),
-                              "decision": ("yield" if yielding else "accelerate") if reactive
-                              else "follow"}
-        return np.array([accel, self._driver.last_lateral], dtype=np.float32)
+        accel, lateral = self._bank.act(np.asarray(obs).reshape(1, 1, -1))
+        d = self._bank.drivers
+        reactive = bool(d.reactive[0, 0])
+        self.last_decision = {"reactive": reactive,
+                              "decision": ("yield" if d.yielding[0, 0] else "accelerate")
+                              if reactive else "follow"}
+        return np.array([accel[0, 0], lateral[0, 0]], dtype=np.float32)

@@ -122,7 +122,7 @@ class RampIDMPolicy:
         self.critical = critical or CriticalGap()
         self._delay = DelayLine(self.params.delay_steps)
         self._applied = np.zeros((1, 1))
-        self._lagged = np.zeros(1, dtype=bool)
+        self._lagged = np.zeros((1, 1), dtype=bool)
         self._changing = False
         # after the merge it drives as the MV model does (a main-road driver): its reactive IDM
         # with the decision hysteresis, style omega(T)

@@ -167,7 +167,7 @@ def test_the_comfort_jerk_bounds_normal_driving_not_an_urgent_brake():
         for params, expect in ((V3, v3), (V2, v2)):
             applied = np.zeros((1, 1))
             lag_step(applied, np.array([[cmd]]), params.lag_gain, params.emergency_decel,
-                     np.ones(1, dtype=bool), *rate_bounds(params))
+                     np.ones((1, 1), dtype=bool), *rate_bounds(params))
             assert applied[0, 0] == pytest.approx(expect, rel=1e-12), (cmd, params.model)
 
 

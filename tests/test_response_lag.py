@@ -26,7 +26,7 @@ def test_step_change_gives_the_euler_first_order_response():
     """Commanded acceleration jumps from 0 to 1 m/s^2: a_k = 1 - (1 - Ts/tau)^k (hand values
     for tau = 0.3 s: 1/3, 5/9, 19/27)."""
     applied = np.zeros((1, 1))
-    lagged = np.array([True])
+    lagged = np.array([[True]])
     got = []
     for _ in range(3):
         lag_step(applied, np.ones((1, 1)), 0.1 / 0.3, 3.0, lagged)
@@ -36,13 +36,13 @@ def test_step_change_gives_the_euler_first_order_response():
 
 def test_first_step_and_zero_lag_apply_the_command_as_it_is():
     applied = np.full((1, 2), 7.0)
-    lag_step(applied, np.array([[0.4, -0.2]]), 1 / 3, 3.0, np.array([False]))
+    lag_step(applied, np.array([[0.4, -0.2]]), 1 / 3, 3.0, np.array([[False, False]]))
     assert applied.tolist() == [[0.4, -0.2]]
 
 
 def test_emergency_braking_bypasses_the_lag():
     applied = np.array([[0.5, 0.5]])
-    lag_step(applied, np.array([[-5.0, -2.0]]), 1 / 3, 3.0, np.array([True]))
+    lag_step(applied, np.array([[-5.0, -2.0]]), 1 / 3, 3.0, np.array([[True, True]]))
     # -5 < -3: min(0.5 + (-5.5)/3, -5) = -5; -2 is no emergency: 0.5 - 2.5/3
     np.testing.assert_allclose(applied, [[-5.0, 0.5 - 2.5 / 3]], rtol=1e-12)
 

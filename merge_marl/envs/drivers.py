@@ -54,6 +54,15 @@ def mv_factory(mv_policy: str | Callable[..., Policy],
                                          **driver_kwargs(factory, inst, mv_kwargs))
 
 
+def batchable_mvs(mv_policy: Any, mv_kwargs: dict[str, Any] | None) -> bool:
+    """Whether built-in MVs of ``mv_policy`` (with ``mv_kwargs``) can be driven as one batch
+    (:class:`merge_marl.sim.driver_bank.DriverBank`): the registered ``idm`` policy, by name or
+    as its factory, with no ``headway`` in ``mv_kwargs`` (the scenario gives each MV its own)."""
+    if "headway" in (mv_kwargs or {}):
+        return False
+    return mv_policy == "idm" if isinstance(mv_policy, str) else mv_policy is get_factory("idm")
+
+
 def hv_factory(hv_policy: str | Callable[..., Policy]) -> Callable[..., Policy]:
     """``new(headway, lead, lag, instance)``: one human ramp driver, called as
     ``factory(headway=T, critical=CriticalGap(lead, lag), params=IDMParams(reaction_delay=...,

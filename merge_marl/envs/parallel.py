@@ -29,6 +29,7 @@ from merge_marl.envs.drivers import (
     KINDS,
     agent_kind,
     av_factory,
+    batchable_mvs,
     build_driver,
     check_controlled,
     hv_factory,
@@ -36,6 +37,9 @@ from merge_marl.envs.drivers import (
 )
 from merge_marl.envs.step_kernel import env_step
 from merge_marl.sim import road
+from merge_marl.sim.driver_bank import DriverBank
+from merge_marl.sim.human import omega_from_headway, scenario_kwargs
+from merge_marl.sim.idm import driver_config
 from merge_marl.sim.observation import AV_OBS_DIM, MV_OBS_DIM, observer
 from merge_marl.sim.rewards import reward_vector
 from merge_marl.sim.scenario import AnyScenario, get_scenario, is_inflow
@@ -148,6 +152,11 @@ class MergeParallelEnv(ParallelEnv):
         self._new_av = None if av_policy is None else av_factory(av_policy, n_av)
         self._new_mv = (None if "mv" in self.controlled else
                         mv_factory(mv_policy, dict(mv_kwargs or {})))
+        # built-in ``idm`` MVs are driven as one batch (a DriverBank over every MV slot): the
+        # same drivers to the bit as one idm policy per MV, in one compiled call a step
+        self._bank_kwargs = (dict(mv_kwargs or {}) if self._new_mv is not None
+                             and batchable_mvs(mv_policy, mv_kwargs) else None)
+        self._bank: DriverBank | None = None
         self._new_hv = None if "hv" in self.controlled else hv_factory(hv_policy)
         self._max_cycles: int | None = None
         self.possible_agents: list[str] = []
@@ -191,6 +200,10 @@ class MergeParallelEnv(ParallelEnv):
         self._kind = np.array([_KIND_CODE[agent_kind(a)] for a in vehicles], dtype=np.int64)
         self._is_ramp = (self._kind != KIND_MV).tolist()
         self._ramp_slots = [i for i, r in enumerate(self._is_ramp) if r]
+        #: the MV slots in MV number order (``mv_k`` is the bank's column ``k``)
+        self._mv_slots = np.array([self._slot[mv_agent(k)] for k in
+                                   range(int(np.count_nonzero(self._kind == KIND_MV)))],
+                                  dtype=np.int64)
         agents = [a for a in vehicles if agent_kind(a) in self.controlled]
         if not agents:
             raise ValueError(f"scenario '{self.scenario.name}' has no vehicle of the "
@@ -263,6 +276,7 @@ class MergeParallelEnv(ParallelEnv):
         self._drivers: dict[str, Any] = {}
         self._clipped: dict[str, int] = {}  # agent -> clipped steps (only those with any)
         self.av_decision = {}
+        self._bank = self._new_bank() if self._bank_kwargs is not None else None
         if self.inflow:
             self._start_inflow()
         else:
@@ -400,6 +414,10 @@ class MergeParallelEnv(ParallelEnv):
         self._pick = _picker(slots)
         self._fill_slots = np.array(slots, dtype=np.int64)
         self._fill_fast = True  # (see _fill_agents)
+        if self._bank is not None:  # the built-in MVs on the road: their slots and columns
+            cols = np.array([int(a.split("_", 1)[1]) for a in live if agent_kind(a) == "mv"],
+                            dtype=np.int64)
+            self._bank_live = (self._mv_slots[cols], cols)
         if not self._fixed:
             self.agents = self._acting
 
@@ -478,9 +496,33 @@ class MergeParallelEnv(ParallelEnv):
         """Build and reset the built-in driver of a vehicle that is not an agent."""
         if agent_kind(agent) in self.controlled:
             return
+        if self._bank is not None and agent_kind(agent) == "mv":
+            self._bank.start((0, int(agent.split("_", 1)[1])))  # its column, from its first obs
+            return
         driver = build_driver(agent, self.instance, self._new_av, self._new_mv, self._new_hv)
         driver.reset(agent, self._seed)
         self._drivers[agent] = driver
+
+    def _new_bank(self) -> DriverBank:
+        """The built-in ``idm`` MVs of this episode's instance as one :class:`DriverBank`
+        (column ``k`` = ``mv_k``), configured as :func:`merge_marl.envs.drivers.mv_factory`
+        builds each ``idm`` policy: the scenario's driver fields, ``mv_kwargs`` on top, each
+        MV's headway and style ``omega(T)`` (or the ``omega`` override)."""
+        inst = self.instance
+        cfg = driver_config(**{**scenario_kwargs(inst), **self._bank_kwargs})
+        m = len(self._mv_slots)
+        headway = np.ones((1, m))
+        given = np.asarray(inst.headway, dtype=np.float64)
+        headway[0, :given.size] = given
+        omega = (np.full((1, m), cfg.omega) if cfg.omega is not None
+                 else np.asarray(omega_from_headway(headway), dtype=np.float64))
+        return DriverBank(cfg.params, cfg.rule, headway, omega)
+
+    @property
+    def mv_omega(self) -> np.ndarray | None:
+        """The style each built-in ``idm`` MV drives with (``mv_k``'s at ``k``), or None when
+        the MVs are agents or another policy drives them."""
+        return None if self._bank is None else self._bank.drivers.omega[0].copy()
 
     # ------------------------------------------------------------------ actions
     def _validated_actions(self, actions: dict[str, Any]) -> dict[str, Any]:
@@ -507,6 +549,14 @@ class MergeParallelEnv(ParallelEnv):
         buf = self._act_buf
         self._fill_agents(buf, actions)
         drivers = [a for a in self._live if a in self._drivers] if self._drivers else ()
+        if self._bank is not None:
+            if not np.isfinite(buf).all():  # name the agent before a built-in driver moves on
+                self._raise_not_finite(actions, buf)
+            with np.errstate(all="ignore"):  # the columns of MVs not on the road: ignored
+                accel, lateral = self._bank.act(self._mv_obs)
+            slots, cols = self._bank_live
+            buf[slots] = accel[0, cols]
+            buf[self.n_slots + slots] = lateral[0, cols]
         if drivers:
             if not np.isfinite(buf).all():  # name the agent before a built-in driver moves on
                 self._raise_not_finite(actions, buf)
@@ -557,8 +607,9 @@ class MergeParallelEnv(ParallelEnv):
     def _raise_not_finite(self, actions: dict[str, Any], buf: np.ndarray) -> None:
         bad = int(np.flatnonzero(~np.isfinite(buf))[0]) % self.n_slots
         agent = self._vehicles[bad]
+        given = actions[agent] if agent in actions else [buf[bad], buf[self.n_slots + bad]]
         raise ValueError(f"action for agent {agent!r} is not finite: "
-                         f"{_as_floats(agent, actions[agent])}")
+                         f"{_as_floats(agent, given)}")
 
     # ------------------------------------------------------------------ observations
     def _observe(self, vehicles: list[str]) -> None:
@@ -571,6 +622,8 @@ class MergeParallelEnv(ParallelEnv):
             mvs = [a for a, k in zip(vehicles, kinds, strict=True) if k == KIND_MV]
             mv_slots = np.array([i for i, k in zip(slots, kinds, strict=True) if k == KIND_MV],
                                 dtype=np.int64)
+            if self._bank is not None:  # the bank's MVs are no agents: every MV column, no ids
+                mvs, mv_slots = [], self._mv_slots
             ramp = [a for a, k in zip(vehicles, kinds, strict=True) if k != KIND_MV]
             egos = np.array([[self._slot[a] for a in ramp]], dtype=np.int64)
             self._roster_key, self._roster = vehicles, _Observed(mvs, mv_slots, ramp, egos)
@@ -578,6 +631,8 @@ class MergeParallelEnv(ParallelEnv):
         obs: dict[str, np.ndarray] = {}
         # only the observed MVs' rows (an inflow world has a slot for every vehicle)
         mv, av = self._observations(egos, np.float32, mv_slots)
+        if self._bank is not None:
+            self._mv_obs = mv  # (1, M, MV_OBS_DIM): what the bank's drivers see now
         if mvs:
             mv = mv[0]
             for q, a in enumerate(mvs):

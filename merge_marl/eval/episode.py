@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from merge_marl.envs.drivers import av_factory, mv_factory
+from merge_marl.envs.drivers import av_factory, batchable_mvs, mv_factory
 from merge_marl.envs.parallel import parallel_env
 from merge_marl.eval import metrics
 from merge_marl.eval.trajectory import Episode, Recorder
@@ -102,16 +102,20 @@ def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, see
         return _with_counterfactual(ep, scenario, seed, mv_policy, mv_kwargs, overrides) \
             if counterfactual else ep
     mv_kwargs = dict(mv_kwargs or {})
-    env = parallel_env(scenario, **overrides)
+    # idm MVs are driven inside the env, as one batch (the same drivers to the bit, faster);
+    # any other MV policy, one instance per MV, here
+    batched = batchable_mvs(mv_policy, mv_kwargs)
+    env = (parallel_env(scenario, controlled=("av",), mv_policy=mv_policy, mv_kwargs=mv_kwargs,
+                        **overrides) if batched else parallel_env(scenario, **overrides))
     n_av = env.scenario.n_av
     new_av = av_factory(av_policy, n_av, av_kwargs)  # checks av_kwargs and the name
     new_mv = mv_factory(mv_policy, mv_kwargs)
     obs, _ = env.reset(seed=seed)
     inst = env.instance
-    agents = list(env.agents)
+    agents = env.vehicles[:n_av + inst.n_mv]  # every vehicle of the episode, slot order
     avs = {agent: new_av(env.scenario) for agent in agents[:n_av]}  # one instance per AV
-    mvs = {agent: new_mv(float(h), inst)
-           for agent, h in zip(agents[n_av:], inst.headway, strict=True)}
+    mvs = {} if batched else {agent: new_mv(float(h), inst)
+                              for agent, h in zip(agents[n_av:], inst.headway, strict=True)}
     for agent, policy in (avs | mvs).items():
         policy.reset(agent, seed)
 
@@ -144,7 +148,8 @@ def run_episode(scenario: str | AnyScenario | dict, av_policy: str | Policy, see
             on_step(env)
 
     # the style each MV actually drives with (an ``omega`` override in mv_kwargs included)
-    omega = [float(getattr(p, "omega", w)) for p, w in zip(mvs.values(), inst.omega, strict=True)]
+    omega = (env.mv_omega[:inst.n_mv].tolist() if batched else
+             [float(getattr(p, "omega", w)) for p, w in zip(mvs.values(), inst.omega, strict=True)])
     traj = recorder.finish(env.world, scenario=inst.name, seed=seed, omega_true=omega,
                            headway=inst.headway, conv_length=inst.conv_length,
                            av_policy=policy_name(av_policy), mv_policy=policy_name(mv_policy))

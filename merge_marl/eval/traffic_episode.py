@@ -35,6 +35,7 @@ import numpy as np
 from merge_marl.envs.drivers import (
     agent_kind,
     av_factory,
+    batchable_mvs,
     build_driver,
     hv_factory,
     mv_factory,
@@ -58,12 +59,20 @@ def run_traffic_episode(scenario: Any, av_policy: str | Policy | type, seed: int
     AV, built with ``av_kwargs``); ``overrides`` go to the env (scenario fields, ``max_cycles``,
     ``render_mode``); ``on_step(env)`` is called after the reset and after every step."""
     env = parallel_env(scenario, **overrides)
+    # idm MVs are driven inside the env, as one batch (the same drivers to the bit, faster),
+    # when there is a ramp vehicle to act for; the fixed roster keeps every step a recorded
+    # step while no ramp vehicle is on the road
+    batched = batchable_mvs(mv_policy, mv_kwargs) and any(
+        agent_kind(a) != "mv" for a in env.possible_agents)
+    if batched:
+        env = parallel_env(scenario, controlled=("av", "hv"), roster="fixed",
+                           mv_policy=mv_policy, mv_kwargs=mv_kwargs, **overrides)
     # one instance per AV (an instance drives one AV only)
     new_av = av_factory(av_policy, env.scenario.n_av, av_kwargs)
     new_mv = mv_factory(mv_policy, dict(mv_kwargs or {}))
     new_hv = hv_factory(hv_policy)
 
-    obs, _ = env.reset(seed=seed)
+    obs, infos = env.reset(seed=seed)
     inst, w = env.instance, env.world
     vehicles = list(env.vehicles)
     arr = inst.arrivals
@@ -85,6 +94,8 @@ def run_traffic_episode(scenario: Any, av_policy: str | Policy | type, seed: int
     while env.agents:
         actions, times = {}, []
         for agent in env.agents:
+            if batched and not infos[agent]["active"]:  # not on the road: the env ignores it
+                continue
             p = driver(agent)
             if agent_kind(agent) == "av":
                 t0 = clock()
@@ -100,7 +111,7 @@ def run_traffic_episode(scenario: Any, av_policy: str | Policy | type, seed: int
         d0 = last_decision.get("av_0") if "av_0" in actions else None
         if "av_0" in actions:
             env.set_av_decision(last_decision.get("av_0") or {})
-        obs, _, _, _, _ = env.step(actions)
+        obs, _, _, _, infos = env.step(actions)
         recorder.record_step(w, d0, float(np.mean(times)) if times else NAN)
         if on_step is not None:
             on_step(env)

@@ -53,3 +53,11 @@ class DelayLine:
         for slot in self._buf:
             for dst, src in zip(slot, x, strict=True):
                 dst[index] = src[index]
+
+    def fill(self, mask: np.ndarray, x: np.ndarray) -> None:
+        """Restart the entries ``mask`` (a boolean array over the leading axes of ``x``, one
+        array): their whole history becomes their value in ``x``, so that the next :meth:`push`
+        of ``x`` returns it for them (a driver that has just appeared acts on its first
+        perception). Before the first push there is no history to fill."""
+        for slot in self._buf:
+            slot[mask] = x[mask]

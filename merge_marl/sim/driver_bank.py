@@ -1,5 +1,7 @@
-"""The built-in human MV drivers as a batch: :class:`Drivers` (``(B, M)``, the vector env's and
-the likelihood estimator's) and :class:`OneDriver` (one, the ``idm`` policy's).
+"""The built-in human MV drivers as a batch: :class:`Drivers` (``(B, M)``, after their reaction
+delay: the vector env's and the likelihood estimator's), :class:`DriverBank` (with the reaction
+delay: the ``idm`` policy's, 1 x 1, and the PettingZoo env's built-in MVs) and
+:class:`OneDriver` (one driver after its delay, a scalar call).
 
 Each step a driver, from what it perceived (:mod:`merge_marl.sim.idm`'s reactive IDM and
 response lag, :mod:`merge_marl.sim.lane_change`'s MOBIL lane changes on several lanes),
@@ -13,6 +15,7 @@ import numpy as np
 
 from merge_marl import games
 from merge_marl.sim import road
+from merge_marl.sim.delay import DelayLine
 from merge_marl.sim.idm import (
     IDMParams,
     anticipate,
@@ -34,7 +37,8 @@ class Drivers:
     """The built-in human drivers of a ``(B, M)`` batch after their reaction delay: the reactive
     IDM (:func:`reactive_idm`, with the decision hysteresis) commands an acceleration, the
     response lag (:func:`lag_step`) turns it into the applied one. The one implementation for
-    the ``idm`` policy (:class:`OneDriver`, a 1 x 1 batch) and the vector env.
+    the ``idm`` policy (:class:`DriverBank`, a 1 x 1 batch), the env's built-in MVs and the
+    vector env.
 
     ``headway`` (s) and ``omega`` ``(B, M)`` are read at every step (a caller may rewrite rows
     of them, as the vector env's autoreset does); the state (applied accelerations, decisions)
@@ -74,14 +78,15 @@ class Drivers:
         self.own_y = np.full(shape, np.nan)
         self.lane_wait = np.zeros(shape, dtype=np.int64)
         self.courtesy = np.zeros(shape, dtype=np.bool_)
-        self._lagged = np.zeros(shape[0], dtype=np.bool_)
+        self._lagged = np.zeros(shape, dtype=np.bool_)  # per driver: one may enter mid-episode
         self._last = np.full(shape, -1, dtype=np.int8)
         self._since = np.zeros(shape, dtype=np.int64)
         self._stood = np.zeros(shape, dtype=np.int64)  # merge_v3's yield patience
         self.reset()
 
-    def reset(self, rows: np.ndarray | slice = slice(None)) -> None:
-        """Start new episodes in ``rows`` (all by default)."""
+    def reset(self, rows: np.ndarray | slice | tuple = slice(None)) -> None:
+        """Start new drivers: in ``rows`` (all by default: new episodes), or, given a
+        ``(rows, columns)`` index, those drivers only (vehicles that enter mid-episode)."""
         self._lagged[rows] = self._starts_lagged  # IDMParams.starts_lagged
         self.applied[rows] = 0.0
         self._last[rows] = -1
@@ -134,6 +139,40 @@ class Drivers:
         lane_change_step(obs, hw, om, self._prm, self._mobil, cmd, reactive,
                          self.lane_direction[r], self.lane_target[r], self.own_y[r],
                          self.lane_wait[r], self.courtesy[r], self.lateral[r])
+
+
+class DriverBank:
+    """The ``idm`` policy's drivers of a ``(B, M)`` batch, reaction delay included: each acts on
+    the observation it received ``reaction_delay`` ago (:class:`merge_marl.sim.delay.DelayLine`;
+    a driver that has just started, on its first one) through :class:`Drivers`. Observations
+    come in as the env gives them (float32) and actions go out as a policy returns them
+    (float32), so a bank drives each vehicle to the bit as one ``idm`` policy per vehicle does
+    (the policy itself is a 1 x 1 bank; the PettingZoo env drives its built-in MVs with one).
+
+    ``headway`` (s) and ``omega`` are ``(B, M)`` arrays, as for :class:`Drivers`."""
+
+    def __init__(self, params: IDMParams, rule: str, headway: np.ndarray,
+                 omega: np.ndarray) -> None:
+        self.drivers = Drivers(params, rule, headway, omega)
+        self._delay = DelayLine(params.delay_steps)
+        self._fresh = np.ones(headway.shape, dtype=np.bool_)
+
+    def start(self, index: np.ndarray | slice | tuple = slice(None)) -> None:
+        """Start drivers afresh (all by default; ``index`` as for :meth:`Drivers.reset`): their
+        next :meth:`act` acts on its own observation, with no history."""
+        self.drivers.reset(index)
+        self._fresh[index] = True
+
+    def act(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(acceleration (m/s^2), lateral speed (m/s))``, float32 ``(B, M)`` arrays, from this
+        step's observations ``obs`` ``(B, M, MV_OBS_DIM)`` (a driver not on the road may get
+        any finite observation: its output is the caller's to ignore)."""
+        if self._fresh.any():
+            self._delay.fill(self._fresh, obs)
+            self._fresh[:] = False
+        seen = self._delay.push(obs)
+        applied = self.drivers.step(np.asarray(seen, dtype=np.float64))
+        return applied.astype(np.float32), self.drivers.lateral.astype(np.float32)
 
 
 class OneDriver:

@@ -486,7 +486,7 @@ def lag_step(applied, commanded, gain, emergency_decel, lagged, brake_step=math.
              comfort_step=math.inf, comfort_decel=math.inf):
     """The response lag of every driver: ``applied`` ``(B, M)`` (the last applied
     accelerations, m/s^2) moves toward ``commanded`` by ``gain = Ts / tau`` of the difference,
-    ``a <- a + (Ts / tau) (a_cmd - a)``, in place; where ``lagged`` ``(B,)`` is False (the
+    ``a <- a + (Ts / tau) (a_cmd - a)``, in place; where ``lagged`` ``(B, M)`` is False (the
     driver's first step, or no lag) the command is applied as it is. Emergency: when the
     command brakes harder than ``emergency_decel`` the applied value is ``min(lagged, a_cmd)``,
     so smoothing never delays an emergency stop.
@@ -499,7 +499,7 @@ def lag_step(applied, commanded, gain, emergency_decel, lagged, brake_step=math.
     for i in range(applied.shape[0]):
         for k in range(applied.shape[1]):
             cmd = commanded[i, k]
-            if not lagged[i]:
+            if not lagged[i, k]:
                 a = cmd
             else:
                 prev = applied[i, k]
