@@ -97,7 +97,7 @@ def load_policy(model, vecnorm, path: Path, log_std: float) -> None:
 def export(model, vecnorm, path: Path, facts: dict) -> None:
     """The deterministic policy as plain arrays: ``W{k}``, ``b{k}`` of the MLP (tanh hidden
     layers, linear output = the Gaussian mean), ``obs_mean``, ``obs_var``, ``clip_obs``,
-    ``epsilon``; ``facts`` as JSON text."""
+    ``epsilon``, ``squash`` (the action is ``tanh`` of the mean); ``facts`` as JSON text."""
     pol = model.policy
     layers = [m for m in pol.mlp_extractor.policy_net if hasattr(m, "weight")]
     arrays = {}
@@ -108,6 +108,7 @@ def export(model, vecnorm, path: Path, facts: dict) -> None:
     arrays["obs_var"] = vecnorm.obs_rms.var.astype(np.float64)
     arrays["clip_obs"] = np.array(vecnorm.clip_obs, dtype=np.float64)
     arrays["epsilon"] = np.array(vecnorm.epsilon, dtype=np.float64)
+    arrays["squash"] = np.array(bool(pol.squash_output))  # tanh on the mean (gSDE, --squash)
     arrays["facts"] = np.array(json.dumps(facts))
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(path, **arrays)
@@ -221,6 +222,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--init-log-std", type=float, default=-1.0,
                     help="with --init-from: the Gaussian's log std to start from")
     ap.add_argument("--learning-rate", type=float, default=3e-4)
+    ap.add_argument("--squash", action="store_true",
+                    help="a tanh-squashed Gaussian with state-dependent exploration (SB3's "
+                         "gSDE, sde_sample_freq 4): the action is tanh of the mean, inside the "
+                         "unit box, so a penalty near its edge has a gradient")
     ap.add_argument("--warm-start-steps", type=int, default=0, metavar="STEPS",
                     help="train this many env steps on the default reward first, then --steps "
                          "more on --reward (the same network; fresh reward statistics)")
@@ -264,10 +269,12 @@ def main(argv: list[str] | None = None) -> int:
     for reward, steps, seed in phases:
         fresh = training_env(reward, seed)
         if model is None:
+            squash = ({"use_sde": True, "sde_sample_freq": 4} if args.squash else {})
             model = PPO("MlpPolicy", fresh, n_steps=256, batch_size=2048, n_epochs=10,
                         learning_rate=args.learning_rate, gamma=0.99, gae_lambda=0.95,
-                        ent_coef=0.0, policy_kwargs={"net_arch": [64, 64]},
-                        seed=args.seed % 2**31, device="cpu", verbose=0)
+                        ent_coef=0.0, policy_kwargs={"net_arch": [64, 64],
+                                                     "squash_output": args.squash},
+                        seed=args.seed % 2**31, device="cpu", verbose=0, **squash)
             if args.init_from:
                 load_policy(model, fresh, args.init_from, args.init_log_std)
             model.learn(total_timesteps=steps, callback=curve)
@@ -289,7 +296,8 @@ def main(argv: list[str] | None = None) -> int:
                              "then_seed": args.seed + 5000} if warm_steps else None),
              "reward": (f"the env's AV reward, reward={args.reward!r} "
                         "(merge_marl.sim.rewards)"),
-             "algorithm": "stable-baselines3 PPO, MlpPolicy [64, 64] tanh, VecNormalize",
+             "algorithm": "stable-baselines3 PPO, MlpPolicy [64, 64] tanh, VecNormalize"
+                          + (", gSDE with a tanh-squashed output" if args.squash else ""),
              "action_box": "unit box, merge_marl.sim.road.scale_action",
              "versions": library_versions(("stable-baselines3", "torch", "numpy", "gymnasium",
                                            "numba"))}

@@ -13,7 +13,8 @@ Training episodes come from generators seeded 900000 + i, disjoint from every ev
 
 Inference, exactly SB3's deterministic ``predict``: ``x = clip((obs - mean) / sqrt(var + eps),
 -clip, clip)``; two tanh layers of 64; the linear output is the Gaussian's mean ``u`` in the
-unit box, clipped to ``[-1, 1]`` and mapped onto the AV's action box
+unit box (a weights file with ``squash``, from ``train_ppo.py --squash``: ``tanh(u)``),
+clipped to ``[-1, 1]`` and mapped onto the AV's action box
 (:func:`merge_marl.sim.road.scale_action`: ``[-6, 3]`` m/s^2, ``[-1.5, 1.5]`` m/s).
 No torch at run time; weights in ``ppo_weights.npz`` beside this module (40 kB).
 
@@ -43,6 +44,7 @@ def _load(path: str) -> dict[str, Any]:
         data = {k: z[k] for k in z.files}
     n = sum(1 for k in data if k.startswith("W"))
     data["layers"] = [(data[f"W{k}"], data[f"b{k}"]) for k in range(n)]
+    data["squash"] = bool(data.get("squash", False))  # (weights before the option: False)
     return data
 
 
@@ -52,9 +54,9 @@ def training_facts(path: str | Path = WEIGHTS) -> dict[str, Any]:
 
 
 def unit_actions(obs: np.ndarray, path: str | Path = WEIGHTS) -> np.ndarray:
-    """SB3's deterministic action (the Gaussian mean, unit box, not yet clipped) for
-    observations ``obs`` ``(..., AV_OBS_DIM)`` (60 floats, the merge_v2 AV layout of
-    :mod:`merge_marl.sim.observation`): the pure-NumPy forward pass."""
+    """SB3's deterministic action (the Gaussian mean, or its tanh for a squashed policy; unit
+    box, not yet clipped) for observations ``obs`` ``(..., AV_OBS_DIM)`` (60 floats, the
+    merge_v2 AV layout of :mod:`merge_marl.sim.observation`): the pure-NumPy forward pass."""
     return _forward(_load(str(path)), obs)
 
 
@@ -67,7 +69,8 @@ def _forward(d: dict[str, Any], obs: np.ndarray) -> np.ndarray:
     for W, b in layers[:-1]:
         x = np.tanh(x @ W.T + b)
     W, b = layers[-1]
-    return x @ W.T + b
+    u = x @ W.T + b
+    return np.tanh(u) if d["squash"] else u  # a squashed (gSDE) policy: tanh of the mean
 
 
 class PPOPolicy:

@@ -181,3 +181,29 @@ def test_training_is_reproducible_bit_for_bit(tmp_path):
     assert weights[0].keys() == weights[1].keys() and len(weights[0]) >= 6
     for k in weights[0]:
         np.testing.assert_array_equal(weights[0][k], weights[1][k], err_msg=k)
+
+
+@pytest.mark.rl
+def test_a_squashed_policy_exports_and_matches_sb3_in_numpy(tmp_path):
+    """``train_ppo.py --squash`` (gSDE, tanh-squashed): the exported weights say so, and the NumPy
+    forward pass gives SB3's deterministic actions on the golden observations (1e-5)."""
+    _sb3()
+    import importlib.util
+    import sys
+
+    from merge_marl.policies.ppo import unit_actions
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "train_ppo.py"
+    spec = importlib.util.spec_from_file_location("train_ppo_squash", path)
+    train = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = train
+    spec.loader.exec_module(train)
+    train.main(["--reward", "social", "--squash", "--steps", "8192", "--envs", "2",
+                "--out", str(tmp_path)])
+    weights = tmp_path / "policies" / "ppo_social_weights.npz"
+    with np.load(weights) as z:
+        assert bool(z["squash"])
+    with np.load(tmp_path / "tests" / "data" / "ppo_social_golden.npz") as g:
+        got = unit_actions(g["obs"], weights)
+        assert np.abs(got).max() < 1.0  # tanh: inside the box
+        np.testing.assert_allclose(got, g["actions"], atol=1e-5)

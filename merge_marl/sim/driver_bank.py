@@ -50,7 +50,10 @@ class Drivers:
         if headway.shape != omega.shape or headway.ndim != 2:
             raise ValueError(f"headway and omega must be (B, M) arrays of one shape, got "
                              f"{headway.shape} and {omega.shape}")
-        self.headway, self.omega = headway, omega
+        # read at every step; a read-only array cannot be rewritten anyway, so it is copied
+        # (the kernels then see one layout and flag: Numba compiles each anew)
+        self.headway = headway if headway.flags.writeable else headway.copy()
+        self.omega = omega if omega.flags.writeable else omega.copy()
         self._prm = param_vector(params)
         self._game = rule == "game"
         self._hold = params.hold_steps
@@ -104,6 +107,12 @@ class Drivers:
     def step(self, obs: np.ndarray, lo: int = 0, hi: int | None = None) -> np.ndarray:
         """Applied accelerations ``(hi - lo, M)`` (m/s^2, a view) of rows ``lo:hi`` from their
         perceived observations ``obs`` ``(hi - lo, M, MV_OBS_DIM)`` (float64, any strides)."""
+        if not obs.flags.writeable or (obs.flags.f_contiguous and not obs.flags.c_contiguous):
+            # Numba compiles each array layout and flag anew: a read-only or column-major
+            # observation (a one-row batch's transposed view) takes the common C layout
+            obs = np.ascontiguousarray(obs)
+            if not obs.flags.writeable:
+                obs = obs.copy()
         if lo == 0 and hi is None:  # the whole batch (the policy's 1 x 1 call): no views
             arrays = (self.headway, self.omega, self.command, self.reactive, self.yielding,
                       self._last, self._since, self._stood, self.applied, self._lagged,
