@@ -54,6 +54,7 @@ from numba import njit
 
 from merge_marl.envs import GYM_ENV_ID as ENV_ID
 from merge_marl.envs.actions import AV_ACTION_HIGH, AV_ACTION_LOW, clip_actions
+from merge_marl.envs.autoreset import check_autoreset_mode
 from merge_marl.envs.parallel import OBS_BOUND, MergeParallelEnv
 from merge_marl.registry import Policy, get_factory
 from merge_marl.sim import road
@@ -75,7 +76,8 @@ from merge_marl.sim.world import World
 AV_AGENT = "av_0"
 
 
-def _single_spaces() -> tuple[spaces.Box, spaces.Box]:
+def single_spaces() -> tuple[spaces.Box, spaces.Box]:
+    """One AV's observation and action spaces (the ``av_env`` ones)."""
     obs = spaces.Box(-OBS_BOUND, OBS_BOUND, (AV_OBS_DIM,), np.float32)
     act = spaces.Box(AV_ACTION_LOW, AV_ACTION_HIGH, dtype=np.float32)
     return obs, act
@@ -104,7 +106,7 @@ class MergeAVEnv(gymnasium.Env):
             raise ValueError(f"mv_policy {mv_policy!r} drives role {role!r}, not 'mv'")
         self._mv_kwargs = dict(mv_kwargs or {})
         self.render_mode = render_mode
-        self.observation_space, self.action_space = _single_spaces()
+        self.observation_space, self.action_space = single_spaces()
         self.mv_policies: dict[str, Policy] = {}
         self._obs: dict[str, np.ndarray] = {}
 
@@ -277,15 +279,8 @@ class MergeVectorEnv(VectorEnv):
         any other registered MV policy). ``autoreset_mode``: ``NEXT_STEP`` (default) or
         ``SAME_STEP`` (module docstring). ``reward`` and ``social_weights``: the AV's reward,
         as for :class:`merge_marl.envs.parallel.MergeParallelEnv`."""
-        modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
-        names = {k: m for m in modes for k in (m, m.value, m.name.lower())}
-        mode = names.get(autoreset_mode) if isinstance(autoreset_mode, str | AutoresetMode) \
-            else None
-        if mode is None:
-            raise ValueError(f"autoreset_mode must be one of {[m.value for m in modes]}, "
-                             f"got {autoreset_mode!r}")
-        self.autoreset_mode = mode
-        self.metadata = {**self.metadata, "autoreset_mode": mode}
+        self.autoreset_mode = check_autoreset_mode(autoreset_mode)
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
         if mv_policy != "idm":
             raise ValueError(f"vector_env drives MVs with the batched IDM only (mv_policy='idm'),"
                              f" got {mv_policy!r}; av_env accepts any registered MV policy")
@@ -299,9 +294,10 @@ class MergeVectorEnv(VectorEnv):
             raise ValueError("mv_kwargs may not set 'headway': it comes from the scenario")
         self.scenario = get_scenario(scenario, **overrides)
         if is_inflow(self.scenario) or self.scenario.n_av != 1:
-            raise ValueError("vector_env runs one AV per sub-env on the Table II and random "
-                             "families (n_av = 1); inflow traffic and several AVs run in the "
-                             "PettingZoo env (docs/mixed-autonomy.md says why)")
+            raise ValueError("MergeVectorEnv runs one AV per sub-env on the Table II and random "
+                             "families (n_av = 1); vector_env gives MergeTrafficVectorEnv for "
+                             "inflow traffic, and several AVs on Table II run in the PettingZoo "
+                             "env")
         # several main lanes: the MVs perceive the whole observation (the adjacent lanes that
         # MOBIL reads) and steer; one lane keeps the lean perception of PERCEIVED_* fields
         self.lanes = self.scenario.n_lanes > 1
@@ -317,7 +313,7 @@ class MergeVectorEnv(VectorEnv):
         self._social = reward_vector(reward, social_weights)
         self._cands = np.zeros(self.n_slots, dtype=np.int64)
         self._scratch = np.zeros(self.n_slots)
-        self.single_observation_space, self.single_action_space = _single_spaces()
+        self.single_observation_space, self.single_action_space = single_spaces()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._act_low = np.tile(AV_ACTION_LOW.astype(np.float64), self.num_envs)
@@ -494,9 +490,22 @@ class MergeVectorEnv(VectorEnv):
 
 def vector_env(num_envs: int, scenario: str | AnyScenario | dict = "S1",
                **kwargs: Any) -> MergeVectorEnv:
-    """The batched Gymnasium vector env (:class:`MergeVectorEnv`); ``kwargs``: ``max_cycles``,
-    ``mv_kwargs`` and scenario field overrides."""
+    """The batched Gymnasium vector env: :class:`MergeVectorEnv` (the Table II and random
+    families, one AV per sub-env) or, on an inflow scenario,
+    :class:`merge_marl.envs.traffic_vector.MergeTrafficVectorEnv` (every AV of each episode);
+    ``kwargs``: ``max_cycles``, ``mv_kwargs``, ``reward``, ``autoreset_mode`` and scenario field
+    overrides."""
+    fields = {k: v for k, v in kwargs.items() if k not in _VECTOR_OPTIONS}
+    if is_inflow(get_scenario(scenario, **fields)):
+        from merge_marl.envs.traffic_vector import MergeTrafficVectorEnv
+
+        return MergeTrafficVectorEnv(num_envs, scenario, **kwargs)
     return MergeVectorEnv(num_envs, scenario, **kwargs)
+
+
+#: vector_env's keyword arguments that are options, not scenario fields
+_VECTOR_OPTIONS = ("max_cycles", "mv_kwargs", "mv_policy", "hv_policy", "autoreset_mode",
+                   "reward", "social_weights")
 
 
 __all__ = ["ENV_ID", "MergeAVEnv", "MergeVectorEnv", "av_env", "vector_env"]

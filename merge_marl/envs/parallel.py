@@ -9,7 +9,6 @@ row (``B = 1``); one slot per vehicle of the episode (:mod:`merge_marl.sim.world
 from __future__ import annotations
 
 import functools
-import math
 import operator
 from collections.abc import Callable, Mapping
 from typing import Any, NamedTuple
@@ -43,6 +42,7 @@ from merge_marl.sim.idm import driver_config
 from merge_marl.sim.observation import AV_OBS_DIM, MV_OBS_DIM, observer
 from merge_marl.sim.rewards import reward_vector
 from merge_marl.sim.scenario import AnyScenario, get_scenario, is_inflow
+from merge_marl.sim.traffic_row import enter_due, start_row
 from merge_marl.sim.world import KIND_AV, KIND_HV, KIND_MV, World
 
 #: Bound (m, m/s, m/s^2) of every observation entry; positions stay far inside it.
@@ -198,6 +198,7 @@ class MergeParallelEnv(ParallelEnv):
         self._vehicles = vehicles
         self._slot = {a: i for i, a in enumerate(vehicles)}
         self._kind = np.array([_KIND_CODE[agent_kind(a)] for a in vehicles], dtype=np.int64)
+        self._numbers = np.array([int(a.split("_", 1)[1]) for a in vehicles], dtype=np.int64)
         self._is_ramp = (self._kind != KIND_MV).tolist()
         self._ramp_slots = [i for i, r in enumerate(self._is_ramp) if r]
         #: the MV slots in MV number order (``mv_k`` is the bank's column ``k``)
@@ -423,74 +424,26 @@ class MergeParallelEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ traffic
     def _start_inflow(self) -> None:
-        inst, w = self.instance, self.world
-        w.exit_s[0] = self.scenario.exit_length
-        w.wait_at_end[0] = True
-        w.n_lanes[0] = self.scenario.n_lanes
-        n0 = inst.n_initial
-        lanes = inst.lanes.tolist()
-        for k in range(n0):
-            w.place(0, k, float(inst.initial_s[k]), float(inst.initial_v[k]), KIND_MV, k,
-                    lanes[k])
-        self._live = self._vehicles[:n0]
+        inst = self.instance
+        self._arrivals = start_row(self.world, 0, inst, self.scenario,
+                                   [self._slot[a] for a in inst.ramp_agents])
+        self._live = self._vehicles[:inst.n_initial]
         for agent in self._live:
             self._new_driver(agent)
-        arr = inst.arrivals
-        sc = self.scenario
-        # per entry: (arrival time s, slot, headway s, main lane or -1 for the ramp) in arrival
-        # order, the entry, on the ramp
-        main = [(float(t), n0 + k, float(inst.headway[n0 + k]), lanes[n0 + k])
-                for k, t in enumerate(arr.main_times)]
-        ramp = [(float(t), self._slot[a], float(arr.ramp_headway[k]), -1)
-                for k, (t, a) in enumerate(zip(arr.ramp_times, inst.ramp_agents, strict=True))]
-        self._queues = ((main, -sc.entry_length, False), (ramp, -sc.ramp_length, True))
-        self._next_arrival = self._first_due()
-
-    def _first_due(self) -> float:
-        """The arrival time (s) of the next vehicle to enter, main road or ramp (inf: none)."""
-        return min((queue[0][0] for queue, _, _ in self._queues if queue), default=math.inf)
+        self._next_arrival = self._arrivals.next_due
 
     def _enter_arrivals(self) -> list[str]:
-        """Insert every arrival due by now (:func:`merge_marl.sim.inflow.insertion`), main road
-        and ramp alike; return the agent ids that entered, in slot order."""
-        from merge_marl.sim.inflow import entry_side_window, insertion
-
-        w, inst = self.world, self.instance
-        t = int(w.step_count[0]) * road.TS + 1e-9
-        entered = []
-        for queue, entry_s, on_ramp in self._queues:
-            while queue and queue[0][0] <= t:
-                _, i, T, k = queue.pop(0)
-                lane = (w.active[0] & w.ramp[0] & ~w.merged[0]) if on_ramp else \
-                    (w.active[0] & w.merged[0] & self._occupies(k))
-                if not on_ramp and w.n_lanes[0] > 1:  # beside the entry in another lane
-                    lane |= w.active[0] & w.merged[0] & (
-                        w.s[0] < entry_s + entry_side_window(inst.entry_speed))
-                s, v = insertion(entry_s, inst.entry_speed, *self._rearmost(lane), T)
-                agent = self._vehicles[i]
-                w.place(0, i, s, v, int(self._kind[i]), int(agent.split("_")[1]), max(k, 0))
-                entered.append(agent)
-        self._next_arrival = self._first_due()
+        """Insert every arrival due by now (:func:`merge_marl.sim.traffic_row.enter_due`), main
+        road and ramp alike; return the agent ids that entered, in slot order."""
+        slots = enter_due(self.world, 0, self._arrivals, self.instance, self._kind,
+                          self._numbers)
+        self._next_arrival = self._arrivals.next_due
+        entered = [self._vehicles[i] for i in slots]
         if entered:
-            w.refresh_neighbours()
+            self.world.refresh_neighbours()
         for agent in entered:
             self._new_driver(agent)
         return sorted(entered, key=self._slot.__getitem__)
-
-    def _occupies(self, k: int) -> np.ndarray:
-        """Which slots occupy main lane ``k`` (:func:`merge_marl.sim.kernels.occupies`)."""
-        if self.world.n_lanes[0] == 1:
-            return np.ones(self.n_slots, dtype=bool)
-        from merge_marl.sim.kernels import occupies  # the one home of the rule
-
-        return np.array([occupies(y, k) for y in self.world.y[0].tolist()], dtype=bool)
-
-    def _rearmost(self, lane: np.ndarray) -> tuple[float | None, float]:
-        if not lane.any():
-            return None, 0.0
-        idx = np.flatnonzero(lane)
-        j = idx[np.argmin(self.world.s[0, idx])]
-        return float(self.world.s[0, j]), float(self.world.v[0, j])
 
     def _new_driver(self, agent: str) -> None:
         """Build and reset the built-in driver of a vehicle that is not an agent."""

@@ -3,7 +3,12 @@
 :class:`SB3VecEnv` joins one or more :class:`merge_marl.envs.gym_env.MergeVectorEnv` (one per
 scenario, say) into one SB3 ``VecEnv`` of ``sum(num_envs)`` sub-envs, so PPO trains on the
 compiled batched core instead of SB3's ``DummyVecEnv`` of single envs (``benchmarks/
-train_ppo.py`` measures both). Conventions are SB3's (``stable_baselines3.common.vec_env``):
+train_ppo.py`` measures both). A :class:`merge_marl.envs.traffic_vector.MergeTrafficVectorEnv`
+(inflow traffic) joins as ``num_envs * n_av`` sub-envs, one per AV (``row * n_av + e`` is AV
+``av_e`` of row ``row``): one policy for every AV, each on its own observation (parameter
+sharing); an AV not on the road is a sub-env with a zero observation and reward 0, and every AV
+of a row is done when its episode ends. Conventions are SB3's
+(``stable_baselines3.common.vec_env``):
 
 * ``reset()`` returns the observations only, seeded by ``seed(k)`` (sub-env ``i`` of the
   joined env gets ``k + i``; each part's own generators continue otherwise);
@@ -31,32 +36,38 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 
-from merge_marl.envs.gym_env import MergeVectorEnv
+from merge_marl.envs.gym_env import MergeVectorEnv, single_spaces
+from merge_marl.envs.traffic_vector import MergeTrafficVectorEnv
 from merge_marl.sim.road import scale_action
 
 INFO_KEYS = ("collision", "merged", "merge_failed")
 
 
 class SB3VecEnv(VecEnv):
-    """SB3 ``VecEnv`` over ``parts`` (``MergeVectorEnv`` instances built with
-    ``autoreset_mode="same_step"``), concatenated in order."""
+    """SB3 ``VecEnv`` over ``parts`` (``MergeVectorEnv`` or ``MergeTrafficVectorEnv``
+    instances built with ``autoreset_mode="same_step"``), concatenated in order."""
 
-    def __init__(self, parts: Sequence[MergeVectorEnv], normalize_actions: bool = False) -> None:
+    def __init__(self, parts: Sequence[MergeVectorEnv | MergeTrafficVectorEnv],
+                 normalize_actions: bool = False) -> None:
         parts = list(parts)
         if not parts:
             raise ValueError("SB3VecEnv needs at least one MergeVectorEnv")
         for p in parts:
-            if not isinstance(p, MergeVectorEnv):
-                raise TypeError(f"parts must be MergeVectorEnv instances, got {type(p).__name__}")
+            if not isinstance(p, MergeVectorEnv | MergeTrafficVectorEnv):
+                raise TypeError(f"parts must be MergeVectorEnv or MergeTrafficVectorEnv "
+                                f"instances, got {type(p).__name__}")
             if p.autoreset_mode.name != "SAME_STEP":
                 raise ValueError("build the parts with autoreset_mode='same_step' (SB3 resets a "
                                  "finished sub-env in the step that ends it)")
         self.parts = parts
         self.normalize_actions = bool(normalize_actions)
-        self._bounds = np.cumsum([0] + [p.num_envs for p in parts])
-        act_space = (spaces.Box(-1.0, 1.0, (2,), np.float32) if self.normalize_actions
-                     else parts[0].single_action_space)
-        super().__init__(int(self._bounds[-1]), parts[0].single_observation_space, act_space)
+        # sub-envs per row: one per AV
+        self._per_row = [p.n_av if isinstance(p, MergeTrafficVectorEnv) else 1 for p in parts]
+        self._bounds = np.cumsum([0] + [p.num_envs * k for p, k in
+                                        zip(parts, self._per_row, strict=True)])
+        obs_space, box = single_spaces()  # one AV's
+        act_space = spaces.Box(-1.0, 1.0, (2,), np.float32) if self.normalize_actions else box
+        super().__init__(int(self._bounds[-1]), obs_space, act_space)
         self._actions: np.ndarray | None = None
 
     @classmethod
@@ -72,10 +83,10 @@ class SB3VecEnv(VecEnv):
         obs = []
         for j, p in enumerate(self.parts):
             lo, hi = self._bounds[j], self._bounds[j + 1]
-            seeds = self._seeds[lo:hi]
+            seeds = self._seeds[lo:hi:self._per_row[j]]  # a row: its first sub-env's seed
             seed = None if any(s is None for s in seeds) else [int(s) for s in seeds]
             o, _ = p.reset(seed=seed)
-            obs.append(o)
+            obs.append(o.reshape(-1, o.shape[-1]))
         self._reset_seeds()
         self._reset_options()
         return np.concatenate(obs)
@@ -90,20 +101,26 @@ class SB3VecEnv(VecEnv):
         obs, rew, done, infos = [], [], [], []
         for j, p in enumerate(self.parts):
             lo, hi = self._bounds[j], self._bounds[j + 1]
-            o, r, te, tr, info = p.step(self._actions[lo:hi])
+            k = self._per_row[j]
+            act = self._actions[lo:hi]
+            o, r, te, tr, info = p.step(act.reshape(p.num_envs, k, 2) if k > 1 or
+                                        isinstance(p, MergeTrafficVectorEnv) else act)
             ended = te | tr
             final = info.get("final_obs")
             name = p.scenario.name
             for i in range(p.num_envs):
-                d = {k: bool(info[k][i]) for k in INFO_KEYS}
-                d["scenario"] = name
-                if ended[i]:
-                    d["terminal_observation"] = final[i]
-                    d["TimeLimit.truncated"] = bool(tr[i] and not te[i])
-                infos.append(d)
-            obs.append(o)
-            rew.append(r)
-            done.append(ended)
+                for e in range(k):
+                    at = (i, e) if isinstance(p, MergeTrafficVectorEnv) else i
+                    d = {key: bool(info[key][at if info[key].ndim > 1 else i])
+                         for key in INFO_KEYS}
+                    d["scenario"] = name
+                    if ended[i]:
+                        d["terminal_observation"] = final[at]
+                        d["TimeLimit.truncated"] = bool(tr[i] and not te[i])
+                    infos.append(d)
+            obs.append(o.reshape(-1, o.shape[-1]))
+            rew.append(np.asarray(r).reshape(-1))
+            done.append(np.repeat(ended, k))
         self._actions = None
         return (np.concatenate(obs), np.concatenate(rew).astype(np.float32),
                 np.concatenate(done), infos)
