@@ -169,6 +169,16 @@ def check_social_reward(ns, lines, cwd):
     assert ns["social_env"].world.s.tobytes() == ns["default_env"].world.s.tobytes()
 
 
+def check_traffic_vector(ns, lines, cwd):
+    from merge_marl.envs.traffic_vector import MergeTrafficVectorEnv
+
+    envs = ns["envs"]
+    assert isinstance(envs, MergeTrafficVectorEnv) and envs.n_av >= 2
+    shape, merged = _match(r"(\(.*\)) (\d+) AVs merged", lines[0]).groups()
+    assert shape == str((16, envs.n_av, 60)) and int(merged) == int(ns["info"]["merged"].sum())
+    assert int(merged) > 0 and ns["reward"].shape == (16, envs.n_av)
+
+
 #: ``snippet of the block's code -> checker(namespace, stdout lines, working directory)``
 def check_lanes(ns, lines, cwd):
     assert lines[0] == "1"  # the MV agent reached lane 1
@@ -190,6 +200,7 @@ CHECKS: dict[str, Callable] = {
     'parallel_env("S1", n_lanes=2': check_lanes,
     "PettingZooWrapper(env=merge_marl": check_torchrl,
     'reward="social")': check_social_reward,
+    'vector_env(16, "inflow-100")': check_traffic_vector,
 }
 
 

@@ -18,4 +18,4 @@ def register_gymnasium() -> None:
 
     if GYM_ENV_ID not in gymnasium.registry:
         gymnasium.register(GYM_ENV_ID, entry_point="merge_marl.envs.gym_env:MergeAVEnv",
-                           vector_entry_point="merge_marl.envs.gym_env:MergeVectorEnv")
+                           vector_entry_point="merge_marl.envs.gym_env:vector_env")
