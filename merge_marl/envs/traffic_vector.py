@@ -164,6 +164,7 @@ class MergeTrafficVectorEnv(VectorEnv):
         self.world = World.empty(B, self.n_slots)
         self.instances: list[Any] = [None] * B
         self._arrivals: list[Any] = [None] * B
+        self._next_due = np.full(B, np.inf)  # each row's next arrival time (s)
         self._hv: list[dict[int, Any]] = [{} for _ in range(B)]
         self._clipped = np.zeros((B, self.n_av), dtype=np.int64)
         self._autoreset = np.zeros(B, dtype=bool)
@@ -183,6 +184,7 @@ class MergeTrafficVectorEnv(VectorEnv):
             self.instances[b] = inst
             ramp_slots = [self._slot[a] for a in inst.ramp_agents]
             self._arrivals[b] = start_row(w, b, inst, self.scenario, ramp_slots)
+            self._next_due[b] = self._arrivals[b].next_due
             self._hv[b] = {}
             headway[j, :inst.n_mv] = inst.headway
         cfg = driver_config(**{**scenario_kwargs(self.instances[int(rows[0])]),
@@ -260,10 +262,12 @@ class MergeTrafficVectorEnv(VectorEnv):
         # arrivals after the step, as in the PettingZoo env (a row that is about to be reset
         # need not: its episode is over)
         entered = np.zeros((B, N), dtype=bool)
-        for b in np.flatnonzero(~resetting).tolist():
+        due = ~resetting & (w.step_count * road.TS + 1e-9 >= self._next_due)  # enter_due's test
+        for b in np.flatnonzero(due).tolist():
             for i in enter_due(w, b, self._arrivals[b], self.instances[b], self._kind,
                                self._numbers):
                 entered[b, i] = True
+            self._next_due[b] = self._arrivals[b].next_due
         if entered.any():
             w.refresh_neighbours()
         for b, i in zip(*np.nonzero(entered), strict=True):
