@@ -138,7 +138,7 @@ def golden(model, vecnorm, path: Path, episodes: int = 4) -> None:
 
 
 def figure(rows: list[dict], path: Path, window: int = 20, name: str = "PPO",
-           switch_at: int | None = None) -> None:
+           switch_at: int | None = None, scenarios: tuple[str, ...] = SCENARIOS) -> None:
     """Return, merge rate and collision rate per rollout (light) and their rolling mean over
     ``window`` rollouts (bold) against env steps; a dashed line where the reward switched
     (``switch_at`` env steps: the warm start's end)."""
@@ -163,7 +163,7 @@ def figure(rows: list[dict], path: Path, window: int = 20, name: str = "PPO",
             a.axvline(switch_at / 1e3, color="0.4", ls="--", lw=1.0)
     ax[1].set_ylim(0, 1.02)
     ax[2].set_ylim(0, None)
-    fig.suptitle(f"{name} (S1, S2, S3, random; training episodes; bold: mean of "
+    fig.suptitle(f"{name} ({', '.join(scenarios)}; training episodes; bold: mean of "
                  f"{window} rollouts)")
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
@@ -229,6 +229,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warm-start-steps", type=int, default=0, metavar="STEPS",
                     help="train this many env steps on the default reward first, then --steps "
                          "more on --reward (the same network; fresh reward statistics)")
+    ap.add_argument("--scenarios", default=",".join(SCENARIOS),
+                    help="training scenarios, comma-separated (an inflow preset trains one "
+                         "policy for every AV of its episodes: one SB3 sub-env per AV)")
+    ap.add_argument("--name", default=None,
+                    help="the model's file name (default ppo, or ppo_social with --reward "
+                         "social)")
     ap.add_argument("--out", type=Path, default=None,
                     help="write everything under this directory instead of the repository")
     ap.add_argument("--compare-vec-envs", type=int, default=0, metavar="STEPS",
@@ -237,7 +243,8 @@ def main(argv: list[str] | None = None) -> int:
     social = args.reward == "social"
     if args.seed is None:
         args.seed = 920_000 if social else 900_000
-    name = "ppo_social" if social else "ppo"
+    name = args.name or ("ppo_social" if social else "ppo")
+    scenarios = tuple(s for s in args.scenarios.split(",") if s)
     if args.compare_vec_envs:
         import torch
 
@@ -255,7 +262,7 @@ def main(argv: list[str] | None = None) -> int:
     base = args.out or ROOT
 
     def training_env(reward: str, seed: int):
-        venv = SB3VecEnv.for_scenarios(SCENARIOS, args.envs, normalize_actions=True,
+        venv = SB3VecEnv.for_scenarios(scenarios, args.envs, normalize_actions=True,
                                        reward=reward)
         venv.seed(seed)
         return VecNormalize(VecMonitor(venv), norm_obs=True, norm_reward=True, clip_obs=10.0)
@@ -287,7 +294,7 @@ def main(argv: list[str] | None = None) -> int:
     wall = time.perf_counter() - t0
     vecnorm.training = False
     facts = {"env_steps": int(model.num_timesteps), "wall_s": round(wall, 1),
-             "scenarios": list(SCENARIOS), "envs_per_scenario": args.envs,
+             "scenarios": list(scenarios), "envs_per_scenario": args.envs,
              "training_seed": args.seed,
              "init_from": (None if args.init_from is None else
                            {"weights": args.init_from.name, "log_std": args.init_log_std}),
@@ -314,7 +321,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.warm_start_steps:
         title += f" (the default reward for the first {args.warm_start_steps:,} steps, dashed)"
     figure(curve.rows, base / "docs" / "figures" / f"{name}_training.png", name=title,
-           switch_at=warm_steps)
+           switch_at=warm_steps, scenarios=scenarios)
     last = curve.rows[-5:]
     print(json.dumps(facts))
     print(f"last rollouts: merge rate {np.mean([r['merge_rate'] for r in last]):.3f}, "

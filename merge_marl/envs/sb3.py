@@ -36,7 +36,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 
-from merge_marl.envs.gym_env import MergeVectorEnv, single_spaces
+from merge_marl.envs.gym_env import MergeVectorEnv, single_spaces, vector_env
 from merge_marl.envs.traffic_vector import MergeTrafficVectorEnv
 from merge_marl.sim.road import scale_action
 
@@ -73,9 +73,9 @@ class SB3VecEnv(VecEnv):
     @classmethod
     def for_scenarios(cls, scenarios: Sequence[str], envs_per_scenario: int,
                       normalize_actions: bool = False, **kwargs: Any) -> SB3VecEnv:
-        """One ``MergeVectorEnv(envs_per_scenario, scenario, autoreset_mode="same_step",
-        **kwargs)`` per scenario, joined."""
-        return cls([MergeVectorEnv(envs_per_scenario, sc, autoreset_mode="same_step", **kwargs)
+        """One ``vector_env(envs_per_scenario, scenario, autoreset_mode="same_step",
+        **kwargs)`` per scenario (an inflow scenario: its every AV a sub-env), joined."""
+        return cls([vector_env(envs_per_scenario, sc, autoreset_mode="same_step", **kwargs)
                     for sc in scenarios], normalize_actions=normalize_actions)
 
     # ------------------------------------------------------------------ SB3 protocol
