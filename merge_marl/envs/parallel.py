@@ -43,13 +43,12 @@ from merge_marl.sim.observation import AV_OBS_DIM, MV_OBS_DIM, observer
 from merge_marl.sim.rewards import reward_vector
 from merge_marl.sim.scenario import AnyScenario, get_scenario, is_inflow
 from merge_marl.sim.traffic_row import enter_due, start_row
-from merge_marl.sim.world import KIND_AV, KIND_HV, KIND_MV, World
+from merge_marl.sim.world import KIND_MV, KIND_NAMES, World
 
 #: Bound (m, m/s, m/s^2) of every observation entry; positions stay far inside it.
 OBS_BOUND = 1.0e5
 #: Per-slot fields of :meth:`MergeParallelEnv.state`, after ``[t, collided, merge_failed]``.
 STATE_SLOT_FIELDS = ("active", "kind", "s", "v", "a", "y", "vy", "merged", "lane")
-_KIND_CODE = {"mv": KIND_MV, "av": KIND_AV, "hv": KIND_HV}
 #: ``roster`` modes: ``"dynamic"`` (agents join and leave with their vehicles) or ``"fixed"``
 #: (every possible agent from reset to the end; absent vehicles inactive).
 ROSTERS = ("dynamic", "fixed")
@@ -197,7 +196,7 @@ class MergeParallelEnv(ParallelEnv):
         #: every vehicle's agent id, in slot order
         self._vehicles = vehicles
         self._slot = {a: i for i, a in enumerate(vehicles)}
-        self._kind = np.array([_KIND_CODE[agent_kind(a)] for a in vehicles], dtype=np.int64)
+        self._kind = np.array([KIND_NAMES.index(agent_kind(a)) for a in vehicles], dtype=np.int64)
         self._numbers = np.array([int(a.split("_", 1)[1]) for a in vehicles], dtype=np.int64)
         self._is_ramp = (self._kind != KIND_MV).tolist()
         self._ramp_slots = [i for i, r in enumerate(self._is_ramp) if r]

@@ -40,6 +40,7 @@ from numba import njit
 from merge_marl.envs.actions import AV_ACTION_HIGH, AV_ACTION_LOW, clip_actions
 from merge_marl.envs.autoreset import check_autoreset_mode
 from merge_marl.envs.drivers import agent_kind, build_driver, hv_factory
+from merge_marl.envs.parallel import OBS_BOUND
 from merge_marl.sim import road
 from merge_marl.sim.driver_bank import DriverBank
 from merge_marl.sim.human import omega_from_headway, scenario_kwargs
@@ -48,11 +49,7 @@ from merge_marl.sim.observation import AV_OBS_DIM, observations
 from merge_marl.sim.rewards import add_social_terms, reward_vector, row_rewards
 from merge_marl.sim.scenario import AnyScenario, get_scenario, is_inflow
 from merge_marl.sim.traffic_row import enter_due, start_row
-from merge_marl.sim.world import KIND_AV, KIND_HV, KIND_MV, World
-
-#: Bound of every observation entry (the PettingZoo env's ``OBS_BOUND``).
-OBS_BOUND = 1.0e5
-_KIND_CODE = {"mv": KIND_MV, "av": KIND_AV, "hv": KIND_HV}
+from merge_marl.sim.world import KIND_AV, KIND_HV, KIND_MV, KIND_NAMES, World
 
 
 @njit(cache=True)
@@ -111,8 +108,8 @@ class MergeTrafficVectorEnv(VectorEnv):
         self._sampled = self.scenario.over(self.horizon * road.TS)
         self.vehicles = self._sampled.agents()
         self._slot = {a: i for i, a in enumerate(self.vehicles)}
-        kinds = [agent_kind(a) for a in self.vehicles]
-        self._kind = np.array([_KIND_CODE[k] for k in kinds], dtype=np.int64)
+        self._kind = np.array([KIND_NAMES.index(agent_kind(a)) for a in self.vehicles],
+                              dtype=np.int64)
         self._numbers = np.array([int(a.split("_", 1)[1]) for a in self.vehicles],
                                  dtype=np.int64)
         self.n_slots = len(self.vehicles)
