@@ -158,12 +158,8 @@ def test_supersuit_parameter_shared_route_runs():
     assert model.num_timesteps >= 192
 
 
-@pytest.mark.rl
-def test_training_is_reproducible_bit_for_bit(tmp_path):
-    """benchmarks/train_ppo.py twice from the same seed (a small budget, the warm start and the
-    switch to the social reward included): the same network, bit for bit (issue 24: a retrain
-    from the same seed lands on the reported model)."""
-    _sb3()
+def _train_script():
+    """``benchmarks/train_ppo.py`` as a module (it is a script, not part of the package)."""
     import importlib.util
     import sys
 
@@ -172,6 +168,16 @@ def test_training_is_reproducible_bit_for_bit(tmp_path):
     train = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = train
     spec.loader.exec_module(train)
+    return train
+
+
+@pytest.mark.rl
+def test_training_is_reproducible_bit_for_bit(tmp_path):
+    """benchmarks/train_ppo.py twice from the same seed (a small budget, the warm start and the
+    switch to the social reward included): the same network, bit for bit (issue 24: a retrain
+    from the same seed lands on the reported model)."""
+    _sb3()
+    train = _train_script()
     weights = []
     for run in ("a", "b"):
         train.main(["--reward", "social", "--warm-start-steps", "8192", "--steps", "8192",
@@ -188,16 +194,9 @@ def test_a_squashed_policy_exports_and_matches_sb3_in_numpy(tmp_path):
     """``train_ppo.py --squash`` (gSDE, tanh-squashed): the exported weights say so, and the NumPy
     forward pass gives SB3's deterministic actions on the golden observations (1e-5)."""
     _sb3()
-    import importlib.util
-    import sys
-
     from merge_marl.policies.ppo import unit_actions
 
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "train_ppo.py"
-    spec = importlib.util.spec_from_file_location("train_ppo_squash", path)
-    train = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = train
-    spec.loader.exec_module(train)
+    train = _train_script()
     train.main(["--reward", "social", "--squash", "--steps", "8192", "--envs", "2",
                 "--out", str(tmp_path)])
     weights = tmp_path / "policies" / "ppo_social_weights.npz"

@@ -54,8 +54,8 @@ from numba import njit
 
 from merge_marl.envs import GYM_ENV_ID as ENV_ID
 from merge_marl.envs.actions import AV_ACTION_HIGH, AV_ACTION_LOW, clip_actions
-from merge_marl.envs.autoreset import check_autoreset_mode
 from merge_marl.envs.parallel import OBS_BOUND, MergeParallelEnv
+from merge_marl.envs.vector_common import check_autoreset_mode, check_vector_args, row_seeds
 from merge_marl.registry import Policy, get_factory
 from merge_marl.sim import road
 from merge_marl.sim.delay import DelayLine
@@ -281,17 +281,7 @@ class MergeVectorEnv(VectorEnv):
         as for :class:`merge_marl.envs.parallel.MergeParallelEnv`."""
         self.autoreset_mode = check_autoreset_mode(autoreset_mode)
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
-        if mv_policy != "idm":
-            raise ValueError(f"vector_env drives MVs with the batched IDM only (mv_policy='idm'),"
-                             f" got {mv_policy!r}; av_env accepts any registered MV policy")
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) \
-                or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if not isinstance(max_cycles, int) or max_cycles < 1:
-            raise ValueError(f"max_cycles must be a positive integer, got {max_cycles!r}")
-        mv_kwargs = dict(mv_kwargs or {})
-        if "headway" in mv_kwargs:
-            raise ValueError("mv_kwargs may not set 'headway': it comes from the scenario")
+        mv_kwargs = check_vector_args(num_envs, max_cycles, mv_policy, mv_kwargs)
         self.scenario = get_scenario(scenario, **overrides)
         if is_inflow(self.scenario) or self.scenario.n_av != 1:
             raise ValueError("MergeVectorEnv runs one AV per sub-env on the Table II and random "
@@ -349,12 +339,7 @@ class MergeVectorEnv(VectorEnv):
         """Reset every sub-env; ``seed=k`` seeds sub-env ``i`` with ``k + i`` (a list gives one
         seed per sub-env; ``None`` continues each sub-env's generator)."""
         if seed is not None:
-            seeds = ([seed + i for i in range(self.num_envs)] if isinstance(seed, int | np.integer)
-                     else list(seed))
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"reset(seed=...) got {len(seeds)} seeds for "
-                                 f"{self.num_envs} sub-envs")
-            self._rngs = [np.random.default_rng(s) for s in seeds]
+            self._rngs = [np.random.default_rng(s) for s in row_seeds(seed, self.num_envs)]
         self.instances = [None] * self.num_envs  # type: ignore[list-item]
         insts = self._sample(range(self.num_envs))
         self.world = World.from_instances(insts, n_slots=self.n_slots)

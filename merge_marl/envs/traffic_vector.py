@@ -38,9 +38,9 @@ from gymnasium.vector.utils import batch_space
 from numba import njit
 
 from merge_marl.envs.actions import AV_ACTION_HIGH, AV_ACTION_LOW, clip_actions
-from merge_marl.envs.autoreset import check_autoreset_mode
 from merge_marl.envs.drivers import agent_kind, build_driver, hv_factory
 from merge_marl.envs.parallel import OBS_BOUND
+from merge_marl.envs.vector_common import check_autoreset_mode, check_vector_args, row_seeds
 from merge_marl.sim import road
 from merge_marl.sim.driver_bank import DriverBank
 from merge_marl.sim.human import omega_from_headway, scenario_kwargs
@@ -87,17 +87,7 @@ class MergeTrafficVectorEnv(VectorEnv):
         env)."""
         self.autoreset_mode = check_autoreset_mode(autoreset_mode)
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
-        if mv_policy != "idm":
-            raise ValueError(f"vector_env drives MVs with the batched IDM only (mv_policy='idm'),"
-                             f" got {mv_policy!r}")
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) \
-                or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if not isinstance(max_cycles, int) or isinstance(max_cycles, bool) or max_cycles < 1:
-            raise ValueError(f"max_cycles must be a positive integer, got {max_cycles!r}")
-        self._mv_kwargs = dict(mv_kwargs or {})
-        if "headway" in self._mv_kwargs:
-            raise ValueError("mv_kwargs may not set 'headway': it comes from the scenario")
+        self._mv_kwargs = check_vector_args(num_envs, max_cycles, mv_policy, mv_kwargs)
         self.scenario = get_scenario(scenario, **overrides)
         if not is_inflow(self.scenario):
             raise ValueError("MergeTrafficVectorEnv runs the inflow family; use "
@@ -150,10 +140,7 @@ class MergeTrafficVectorEnv(VectorEnv):
         """Reset every row; ``seed=k`` seeds row ``i`` with ``k + i`` (a list: one per row)."""
         B = self.num_envs
         if seed is not None:
-            seeds = ([seed + i for i in range(B)] if isinstance(seed, int | np.integer)
-                     else list(seed))
-            if len(seeds) != B:
-                raise ValueError(f"reset(seed=...) got {len(seeds)} seeds for {B} sub-envs")
+            seeds = row_seeds(seed, B)
             self._rngs = [np.random.default_rng(s) for s in seeds]
             self._seeds = [int(s) for s in seeds]
         else:
