@@ -216,6 +216,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="training generator seed (default 900000; 920000 with --reward social)")
     ap.add_argument("--reward", choices=("default", "social"), default="default",
                     help="the env's reward option: default (ppo) or social (ppo-social)")
+    ap.add_argument("--social-weights", type=json.loads, default=None, metavar="JSON",
+                    help='with --reward social: its weights, e.g. \'{"delay": 0.5}\' '
+                         "(merge_marl.sim.rewards.SocialWeights; the others keep their "
+                         "defaults)")
     ap.add_argument("--init-from", type=Path, default=None, metavar="NPZ",
                     help="start from a shipped policy's weights and observation statistics "
                          "(e.g. policies/ppo_weights.npz; the value network starts afresh)")
@@ -262,8 +266,9 @@ def main(argv: list[str] | None = None) -> int:
     base = args.out or ROOT
 
     def training_env(reward: str, seed: int):
+        weights = {"social_weights": args.social_weights} if reward == "social" else {}
         venv = SB3VecEnv.for_scenarios(scenarios, args.envs, normalize_actions=True,
-                                       reward=reward)
+                                       reward=reward, **weights)
         venv.seed(seed)
         return VecNormalize(VecMonitor(venv), norm_obs=True, norm_reward=True, clip_obs=10.0)
 
@@ -303,6 +308,7 @@ def main(argv: list[str] | None = None) -> int:
                              "then_seed": args.seed + 5000} if warm_steps else None),
              "reward": (f"the env's AV reward, reward={args.reward!r} "
                         "(merge_marl.sim.rewards)"),
+             "social_weights": args.social_weights,
              "algorithm": "stable-baselines3 PPO, MlpPolicy [64, 64] tanh, VecNormalize"
                           + (", gSDE with a tanh-squashed output" if args.squash else ""),
              "action_box": "unit box, merge_marl.sim.road.scale_action",

@@ -184,4 +184,4 @@ def test_reward_vector_default_is_empty():
     np.testing.assert_array_equal(reward_vector("social", {"hard_braking": 1.0}),
                                   [0.1, 0.01, 1.0, road.HARD_BRAKING, 0.1, 0.1,
                                    road.COMFORT_A_MIN, road.COMFORT_A_MAX,
-                                   road.COMFORT_JERK_MAX])
+                                   road.COMFORT_JERK_MAX, 0.0, road.V_FREE])

@@ -31,12 +31,11 @@ from typing import Any
 
 import numpy as np
 
+from merge_marl.sim.road import V_FREE  # the free-flow speed (m/s), its home
+
 NAN = float("nan")
 #: Speed (m/s) below which a ramp vehicle counts as waiting (:func:`ramp_wait_s`).
 WAIT_SPEED: float = 2.0
-#: Default free-flow speed (m/s): the section-6 IDM desired speed ``IDMParams.v0`` (written out:
-#: merge_marl.sim.idm loads Numba).
-V_FREE: float = 12.0
 
 
 # ---------------------------------------------------------------------- validation and helpers

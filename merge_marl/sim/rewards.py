@@ -21,13 +21,18 @@ and their driver reacts to; with one AV, every MV on the road)::
     r_c -= sum over j in A(c) of  W_DECEL * min(a_j, 0)^2 * Ts  +  W_MV_JERK * jerk_j^2 * Ts
                                   + R_HARD * [a_j < HARD_BRAKING <= a_j_before]
     r_c -= W_COMFORT * ([a_c outside the comfort bounds] + [|jerk_c| >= COMFORT_JERK_MAX])
+    r_c -= W_DELAY * max(0, 1 - v_c / V_FREE) * Ts
 
 the MVs' deceleration (m/s^2) and jerk (m/s^3) and each hard-braking event they start
 (:data:`merge_marl.sim.road.HARD_BRAKING`; summed over an episode, the events that
 :func:`merge_marl.eval.braking.hard_braking_events` counts): the paper's social-acceptance
 terms, made a reward. The last line is the ramp vehicle's own comfort, per step outside the
 benchmark's comfort bounds (:data:`merge_marl.sim.road.COMFORT_A_MIN` ...: the metric
-``comfortable``). The MVs' own rewards are unchanged.
+``comfortable``). The last, off by default (``W_DELAY = 0``), is the delay the ramp vehicle
+accrues in the step against the free-flow speed :data:`merge_marl.sim.road.V_FREE` (the step's
+share of the metric ``total_delay_s``): with it, waiting on the ramp costs (the inflow family
+has no merge failure: a ramp vehicle waits at the end of the convergence area). The MVs' own
+rewards are unchanged.
 """
 
 from __future__ import annotations
@@ -61,12 +66,15 @@ class SocialWeights:
     vehicle's own acceleration or jerk breaks in a step. Chosen (docs/spec.md section 5): the
     MV's jerk weighs as the AV's own (:data:`W_JERK`); a 2 m/s^2 brake held 1 s costs 0.4, as
     much as 4 s of progress at 10 m/s; a hard-braking event costs 2, two fifths of a merge; a
-    step outside a comfort bound costs as much as a step of progress at 10 m/s."""
+    step outside a comfort bound costs as much as a step of progress at 10 m/s; ``delay`` per
+    second of the ramp vehicle's own delay, 0 by default (the social reward of the issue: the
+    MVs' terms and the ramp vehicle's comfort)."""
 
     decel: float = 0.1
     jerk: float = W_JERK
     hard_braking: float = 2.0
     comfort: float = 0.1
+    delay: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -93,11 +101,11 @@ class SocialWeights:
 
     def vector(self) -> np.ndarray:
         """The compiled kernels' argument: ``[decel, jerk, hard_braking, HARD_BRAKING, V_MIN,
-        comfort, COMFORT_A_MIN, COMFORT_A_MAX, COMFORT_JERK_MAX]`` (constants travel as
-        arguments: Numba's disk cache would not see them change)."""
+        comfort, COMFORT_A_MIN, COMFORT_A_MAX, COMFORT_JERK_MAX, delay, V_FREE]`` (constants
+        travel as arguments: Numba's disk cache would not see them change)."""
         return np.array([self.decel, self.jerk, self.hard_braking, road.HARD_BRAKING,
                          games.V_MIN, self.comfort, road.COMFORT_A_MIN, road.COMFORT_A_MAX,
-                         road.COMFORT_JERK_MAX])
+                         road.COMFORT_JERK_MAX, self.delay, road.V_FREE])
 
 
 def reward_vector(reward: str, social_weights: Mapping[str, float] | SocialWeights | None
@@ -157,12 +165,15 @@ def add_social_terms(s, v, a, a_before, y, active, ramp, merged, n_lanes, b, soc
         return
     w_decel, w_jerk, r_hard, hard, v_min = social[0], social[1], social[2], social[3], social[4]
     w_comfort, a_lo, a_hi, jerk_hi = social[5], social[6], social[7], social[8]
+    w_delay, v_free = social[9], social[10]
     ts = road.TS
-    for q in range(n):  # each ramp vehicle's own comfort
+    for q in range(n):  # each ramp vehicle's own comfort (and delay, when weighted)
         c = cands[q]
         acc = a[b, c]
         broken = (acc < a_lo or acc > a_hi) + (abs((acc - a_before[c]) / ts) >= jerk_hi)
         out[c] -= w_comfort * broken
+        if w_delay > 0.0:
+            out[c] -= w_delay * max(0.0, 1.0 - v[b, c] / v_free) * ts
     for j in range(s.shape[1]):
         if ramp[b, j] or not active[b, j]:
             continue

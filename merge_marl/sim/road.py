@@ -40,6 +40,9 @@ HARD_BRAKING: float = -3.0
 COMFORT_A_MIN: float = -4.05
 COMFORT_A_MAX: float = 2.40
 COMFORT_JERK_MAX: float = 4.13
+#: Free-flow speed (m/s): the section-6 IDM desired speed ``IDMParams.v0``. The delay metrics
+#: (:mod:`merge_marl.eval.traffic`) and the social reward's delay term count against it.
+V_FREE: float = 12.0
 #: A human-like lane change's lateral speed (m/s), not the 1.5 m/s action bound: exiD car
 #: merges peak at 1.0-1.35 m/s and take 2.2-4.7 s; the full 3.5 m lane takes 2.9 s. EGT's and
 #: the human ramp driver's.
