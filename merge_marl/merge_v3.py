@@ -120,7 +120,8 @@ merge_v3.parallel_env(scenario="S1", max_cycles=None, render_mode=None,
   section 5).
 * `reward`: `"default"` (above) or `"social"` (the default reward plus the social terms of
   each ramp vehicle); `social_weights`: a mapping of `decel` (default 0.1), `jerk` (0.01),
-  `hard_braking` (2.0) and `comfort` (0.1), each `>= 0`, overriding the social terms' weights.
+  `hard_braking` (2.0), `comfort` (0.1) and `delay` (0: off; the ramp vehicle's own delay per
+  second against 12 m/s), each `>= 0`, overriding the social terms' weights.
 * `**overrides`: scenario fields replaced for this env, validated like the rest, e.g.
   `duration_s=20`, `conv_length=80`, `mv_headway_mean=1.0` (one number: every MV), `n_av=2`,
   `av_share=0.5`, `n_lanes=2` (Table II: `mv_lanes`, each MV's starting lane). The fields `reaction_delay` (s, a whole number of steps, default 0.5),
@@ -158,7 +159,9 @@ merge_v3.parallel_env(scenario="S1", max_cycles=None, render_mode=None,
   gone; `merge_marl.decode(agent, obs)` gives it): every info value is a number, which RL
   libraries that turn infos into tensors need (TorchRL); infos gain `active`; the argument
   `roster="fixed"` keeps every possible agent for the whole episode. Trajectories are
-  unchanged. The argument `reward="social"` (the default reward is unchanged).
+  unchanged. The argument `reward="social"` (the default reward is unchanged), and its
+  `delay` weight (default 0: `reward="social"` unchanged). Built-in `idm` MVs are driven
+  as one batch; every trajectory is unchanged.
 
 * v2 (merge-marl 0.2, second release, mixed autonomy): several AVs and human ramp drivers. The AV observation grows from 56 to
   60 floats (fields 6-9: the ramp vehicle that concerns it, its ramp leader before its merge
