@@ -210,12 +210,48 @@ class MergeTrafficVectorEnv(VectorEnv):
         if self.world is None:
             raise RuntimeError("call reset() before step()")
         act, clipped = self._validated(actions)
-        w, B, N = self.world, self.num_envs, self.n_slots
-        on = w.active.copy()
+        w = self.world
+        on = w.active.copy()  # who is on the road before the step
+        accel, lateral = self._commands(act, on)
+        slot_rewards = self._advance(accel, lateral)
+        exited = on & ~w.active  # left at the exit this step
+        resetting = self._autoreset
+        self._clipped += clipped & on[:, self._av_slots]
+        terminated = w.collided | w.merge_failed
+        truncated = ~terminated & (w.step_count >= self.horizon)
+        self._enter_arrivals(~resetting)  # a row about to be reset need not: its episode is over
+        # an AV's reward: its slot's, while it is on the road (entered this step included) or
+        # in the step it leaves
+        reward = np.where((w.active | exited)[:, self._av_slots],
+                          slot_rewards[:, self._av_slots], 0.0)
+        self._exited = exited[:, self._av_slots]
+        # NEXT_STEP: rows that ended last step were reset at the start of this one (below, in
+        # the order of the single env: its reset is a call of its own)
+        reward[resetting] = 0.0
+        terminated[resetting] = False
+        truncated[resetting] = False
+        if self.autoreset_mode is AutoresetMode.SAME_STEP:
+            infos = self._infos()
+            rows = np.flatnonzero(terminated | truncated)
+            if rows.size:
+                infos["final_obs"] = self._observe(exited)
+                infos["_final_obs"] = terminated | truncated
+                self._restart(rows, exited)
+            return self._observe(exited), reward, terminated, truncated, infos
+        self._restart(np.flatnonzero(resetting), exited)
+        self._autoreset = terminated | truncated
+        infos = self._infos()
+        return self._observe(exited), reward, terminated, truncated, infos
+
+    def _commands(self, act: np.ndarray, on: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every slot's acceleration and lateral speed ``(B, N)`` for this step, clipped into
+        the action box as the PettingZoo env clips every slot: the AVs' from ``act``, the MVs'
+        from the bank on what they perceived, the human ramp drivers' from their policies; 0
+        for a vehicle not on the road (``on``)."""
+        B, N = self.num_envs, self.n_slots
         accel = np.zeros((B, N))
         lateral = np.zeros((B, N))
-        # the MVs on the road: the bank's drivers on what they perceived (zero elsewhere)
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"):  # the bank's columns of vehicles not on the road
             a_mv, l_mv = self._bank.act(self._mv_obs)
         mv_on = on[:, self._mv_slots]
         accel[:, self._mv_slots] = np.where(mv_on, a_mv, 0.0)
@@ -227,66 +263,45 @@ class MergeTrafficVectorEnv(VectorEnv):
             slot = int(self._hv_slots[i])
             x = self._hv[b][slot].act(self._hv_obs[b, i])
             accel[b, slot], lateral[b, slot] = float(x[0]), float(x[1])
-        for f, values in enumerate((accel, lateral)):  # the PettingZoo env clips every slot
+        for f, values in enumerate((accel, lateral)):
             flat = values.reshape(-1)
             clip_actions(flat.copy(), self._slot_low[f], self._slot_high[f], flat,
                          np.empty(flat.shape, dtype=bool))
+        return accel, lateral
+
+    def _advance(self, accel: np.ndarray, lateral: np.ndarray) -> np.ndarray:
+        """One physical step of every row; every slot's reward ``(B, N)``."""
+        w = self.world
         a_before, merged_before = w.a.copy(), w.merged.copy()
         forced_before, failed_before = w.forced_stop.copy(), w.merge_failed.copy()
         w.step(accel, lateral, checked=False)
-        slot_rewards = np.zeros((B, N))
+        slot_rewards = np.zeros(w.s.shape)
         _rewards(w.s, w.v, w.a, w.y, w.active, w.ramp, w.merged, w.crashed, w.forced_stop,
                  w.conv_length, w.merge_failed, w.n_lanes, a_before, merged_before,
                  forced_before, failed_before, self._social, self._cands, slot_rewards)
-        exited = on & ~w.active  # left at the exit this step
-        resetting = self._autoreset
-        self._clipped += clipped & av_on
-        terminated = w.collided | w.merge_failed
-        truncated = ~terminated & (w.step_count >= self.horizon)
-        # arrivals after the step, as in the PettingZoo env (a row that is about to be reset
-        # need not: its episode is over)
-        entered = np.zeros((B, N), dtype=bool)
-        due = ~resetting & (w.step_count * road.TS + 1e-9 >= self._next_due)  # enter_due's test
+        return slot_rewards
+
+    def _enter_arrivals(self, rows: np.ndarray) -> None:
+        """Insert the arrivals due in the rows ``rows`` (bool ``(B,)``) after the step, as the
+        PettingZoo env does, and start their drivers."""
+        w = self.world
+        due = rows & (w.step_count * road.TS + 1e-9 >= self._next_due)  # enter_due's own test
+        entered = []
         for b in np.flatnonzero(due).tolist():
-            for i in enter_due(w, b, self._arrivals[b], self.instances[b], self._kind,
-                               self._numbers):
-                entered[b, i] = True
+            entered += [(b, i) for i in enter_due(w, b, self._arrivals[b], self.instances[b],
+                                                  self._kind, self._numbers)]
             self._next_due[b] = self._arrivals[b].next_due
-        if entered.any():
+        if entered:
             w.refresh_neighbours()
-        for b, i in zip(*np.nonzero(entered), strict=True):
-            self._new_driver(int(b), int(i))
-        # an AV's reward: its slot's, while it is on the road (entered this step included) or
-        # in the step it leaves
-        reward = np.where((w.active | exited)[:, self._av_slots],
-                          slot_rewards[:, self._av_slots], 0.0)
-        self._exited = exited[:, self._av_slots]
-        # NEXT_STEP: rows that ended last step were reset at the start of this one (below, in
-        # the order of the single env: its reset is a call of its own)
-        if resetting.any():
-            reward[resetting] = 0.0
-            terminated[resetting] = False
-            truncated[resetting] = False
-        if self.autoreset_mode is AutoresetMode.SAME_STEP:
-            infos = self._infos()
-            rows = np.flatnonzero(terminated | truncated)
-            if rows.size:
-                infos["final_obs"] = self._observe(exited)
-                infos["_final_obs"] = terminated | truncated
-                self._start_rows(rows)
-                self._exited[rows] = False
-                exited[rows] = False
-            obs = self._observe(exited)
-            return obs, reward, terminated, truncated, infos
-        rows = np.flatnonzero(resetting)
+        for b, i in sorted(entered):
+            self._new_driver(b, i)
+
+    def _restart(self, rows: np.ndarray, exited: np.ndarray) -> None:
+        """New episodes in ``rows`` (indices), nobody of them just exited."""
         if rows.size:
             self._start_rows(rows)
             self._exited[rows] = False
             exited[rows] = False
-        self._autoreset = terminated | truncated
-        infos = self._infos()
-        obs = self._observe(exited)
-        return obs, reward, terminated, truncated, infos
 
     def _new_driver(self, b: int, i: int) -> None:
         """The built-in driver of the vehicle that entered slot ``i`` of row ``b``: an MV's
