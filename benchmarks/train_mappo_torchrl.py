@@ -40,6 +40,7 @@ from merge_marl.eval.provenance import library_versions
 
 GROUPS = ("av", "mv")
 GROUP = "av"  # the trained kind: set by --group
+REWARD: dict = {}  # the env's reward option: set by --reward and --social-weights
 
 
 def make_env(scenario: str, duration_s: float, seed: int, av_policy: str | None = None):
@@ -54,7 +55,8 @@ def make_env(scenario: str, duration_s: float, seed: int, av_policy: str | None 
         base = PettingZooWrapper(
             env=merge_marl.parallel_env(scenario, roster="fixed", duration_s=duration_s,
                                         controlled=(GROUP,),
-                                        av_policy=None if GROUP == "av" else av_policy),
+                                        av_policy=None if GROUP == "av" else av_policy,
+                                        **REWARD),
             use_mask=True, seed=seed)
     return TransformedEnv(base, ObservationNorm(loc=0.0, scale=1.0 / 50.0,
                                                 in_keys=[(GROUP, "observation")],
@@ -275,12 +277,18 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--relative-features", action="store_true",
                     help="a fixed first layer: neighbours' positions relative to the vehicle, "
                          "the AV layout's ids zeroed")
+    ap.add_argument("--reward", choices=("default", "social"), default="default",
+                    help="the env's reward option (training and evaluation)")
+    ap.add_argument("--social-weights", type=json.loads, default=None, metavar="JSON",
+                    help='with --reward social: its weights, e.g. \'{"delay": 0.3}\'')
     ap.add_argument("--train-seed", type=int, default=910000)
     ap.add_argument("--eval-seeds", type=int, nargs="+", default=list(range(21450, 21470)))
     ap.add_argument("--out", type=Path, default=Path("results/mappo"))
     args = ap.parse_args(argv)
-    global GROUP
+    global GROUP, REWARD
     GROUP = args.group
+    REWARD = ({"reward": "social", "social_weights": args.social_weights}
+              if args.reward == "social" else {})
     if args.frames_per_batch % args.minibatch:
         ap.error("--frames-per-batch must be a multiple of --minibatch")
     result = train(args)
