@@ -37,8 +37,6 @@ from merge_marl.envs.drivers import (
 from merge_marl.envs.step_kernel import env_step
 from merge_marl.sim import road
 from merge_marl.sim.driver_bank import DriverBank
-from merge_marl.sim.human import omega_from_headway, scenario_kwargs
-from merge_marl.sim.idm import driver_config
 from merge_marl.sim.observation import AV_OBS_DIM, MV_OBS_DIM, observer
 from merge_marl.sim.rewards import reward_vector
 from merge_marl.sim.scenario import AnyScenario, get_scenario, is_inflow
@@ -276,7 +274,9 @@ class MergeParallelEnv(ParallelEnv):
         self._drivers: dict[str, Any] = {}
         self._clipped: dict[str, int] = {}  # agent -> clipped steps (only those with any)
         self.av_decision = {}
-        self._bank = self._new_bank() if self._bank_kwargs is not None else None
+        # the built-in idm MVs, configured as mv_factory builds each policy
+        self._bank = (None if self._bank_kwargs is None else DriverBank.of_instances(
+            [self.instance], len(self._mv_slots), self._bank_kwargs))
         if self.inflow:
             self._start_inflow()
         else:
@@ -415,8 +415,8 @@ class MergeParallelEnv(ParallelEnv):
         self._fill_slots = np.array(slots, dtype=np.int64)
         self._fill_fast = True  # (see _fill_agents)
         if self._bank is not None:  # the built-in MVs on the road: their slots and columns
-            cols = np.array([int(a.split("_", 1)[1]) for a in live if agent_kind(a) == "mv"],
-                            dtype=np.int64)
+            cols = np.array([self._numbers[self._slot[a]] for a in live
+                             if agent_kind(a) == "mv"], dtype=np.int64)
             self._bank_live = (self._mv_slots[cols], cols)
         if not self._fixed:
             self.agents = self._acting
@@ -449,26 +449,11 @@ class MergeParallelEnv(ParallelEnv):
         if agent_kind(agent) in self.controlled:
             return
         if self._bank is not None and agent_kind(agent) == "mv":
-            self._bank.start((0, int(agent.split("_", 1)[1])))  # its column, from its first obs
+            self._bank.start((0, int(self._numbers[self._slot[agent]])))  # its column, afresh
             return
         driver = build_driver(agent, self.instance, self._new_av, self._new_mv, self._new_hv)
         driver.reset(agent, self._seed)
         self._drivers[agent] = driver
-
-    def _new_bank(self) -> DriverBank:
-        """The built-in ``idm`` MVs of this episode's instance as one :class:`DriverBank`
-        (column ``k`` = ``mv_k``), configured as :func:`merge_marl.envs.drivers.mv_factory`
-        builds each ``idm`` policy: the scenario's driver fields, ``mv_kwargs`` on top, each
-        MV's headway and style ``omega(T)`` (or the ``omega`` override)."""
-        inst = self.instance
-        cfg = driver_config(**{**scenario_kwargs(inst), **self._bank_kwargs})
-        m = len(self._mv_slots)
-        headway = np.ones((1, m))
-        given = np.asarray(inst.headway, dtype=np.float64)
-        headway[0, :given.size] = given
-        omega = (np.full((1, m), cfg.omega) if cfg.omega is not None
-                 else np.asarray(omega_from_headway(headway), dtype=np.float64))
-        return DriverBank(cfg.params, cfg.rule, headway, omega)
 
     @property
     def mv_omega(self) -> np.ndarray | None:

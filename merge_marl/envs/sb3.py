@@ -101,26 +101,27 @@ class SB3VecEnv(VecEnv):
         obs, rew, done, infos = [], [], [], []
         for j, p in enumerate(self.parts):
             lo, hi = self._bounds[j], self._bounds[j + 1]
-            k = self._per_row[j]
+            k, B = self._per_row[j], p.num_envs
             act = self._actions[lo:hi]
-            o, r, te, tr, info = p.step(act.reshape(p.num_envs, k, 2) if k > 1 or
-                                        isinstance(p, MergeTrafficVectorEnv) else act)
-            ended = te | tr
+            o, r, te, tr, info = p.step(act.reshape(B, k, 2)
+                                        if isinstance(p, MergeTrafficVectorEnv) else act)
+            # everything per sub-env (a row's flags for each of its AVs)
+            ended, truncated = np.repeat(te | tr, k), np.repeat(tr & ~te, k)
+            flags = {key: np.broadcast_to(info[key].reshape(B, -1), (B, k)).reshape(-1)
+                     for key in INFO_KEYS}
             final = info.get("final_obs")
+            final = None if final is None else final.reshape(B * k, -1)
             name = p.scenario.name
-            for i in range(p.num_envs):
-                for e in range(k):
-                    at = (i, e) if isinstance(p, MergeTrafficVectorEnv) else i
-                    d = {key: bool(info[key][at if info[key].ndim > 1 else i])
-                         for key in INFO_KEYS}
-                    d["scenario"] = name
-                    if ended[i]:
-                        d["terminal_observation"] = final[at]
-                        d["TimeLimit.truncated"] = bool(tr[i] and not te[i])
-                    infos.append(d)
-            obs.append(o.reshape(-1, o.shape[-1]))
+            for n in range(B * k):
+                d = {key: bool(flags[key][n]) for key in INFO_KEYS}
+                d["scenario"] = name
+                if ended[n]:
+                    d["terminal_observation"] = final[n]
+                    d["TimeLimit.truncated"] = bool(truncated[n])
+                infos.append(d)
+            obs.append(o.reshape(B * k, -1))
             rew.append(np.asarray(r).reshape(-1))
-            done.append(np.repeat(ended, k))
+            done.append(ended)
         self._actions = None
         return (np.concatenate(obs), np.concatenate(rew).astype(np.float32),
                 np.concatenate(done), infos)

@@ -43,8 +43,6 @@ from merge_marl.envs.parallel import OBS_BOUND
 from merge_marl.envs.vector_common import check_autoreset_mode, check_vector_args, row_seeds
 from merge_marl.sim import road
 from merge_marl.sim.driver_bank import DriverBank
-from merge_marl.sim.human import omega_from_headway, scenario_kwargs
-from merge_marl.sim.idm import driver_config
 from merge_marl.sim.observation import AV_OBS_DIM, observations
 from merge_marl.sim.rewards import add_social_terms, reward_vector, row_rewards
 from merge_marl.sim.scenario import AnyScenario, get_scenario, is_inflow
@@ -111,7 +109,6 @@ class MergeTrafficVectorEnv(VectorEnv):
         if self.n_av == 0:
             raise ValueError(f"scenario '{self.scenario.name}' has no AV within {self.horizon}"
                              " steps: nothing to control")
-        self._ramp_mask = self._kind != KIND_MV
         self._hv_slots = np.flatnonzero(self._kind == KIND_HV)
         self._egos_slots = np.concatenate((self._av_slots, self._hv_slots))
         self._new_hv = hv_factory(hv_policy)
@@ -161,26 +158,18 @@ class MergeTrafficVectorEnv(VectorEnv):
     def _start_rows(self, rows: np.ndarray) -> None:
         """New episodes in ``rows``: their instances, initial roads, arrivals and drivers."""
         w = self.world
-        m = len(self._mv_slots)
-        headway = np.ones((len(rows), m))
-        for j, b in enumerate(rows.tolist()):
+        for b in rows.tolist():
             inst = self._sampled.sample(self._rngs[b])
             self.instances[b] = inst
             ramp_slots = [self._slot[a] for a in inst.ramp_agents]
             self._arrivals[b] = start_row(w, b, inst, self.scenario, ramp_slots)
             self._next_due[b] = self._arrivals[b].next_due
             self._hv[b] = {}
-            headway[j, :inst.n_mv] = inst.headway
-        cfg = driver_config(**{**scenario_kwargs(self.instances[int(rows[0])]),
-                               **self._mv_kwargs})
-        omega = (np.full(headway.shape, cfg.omega) if cfg.omega is not None
-                 else np.asarray(omega_from_headway(headway), dtype=np.float64))
-        if self._bank is None:
-            self._bank = DriverBank(cfg.params, cfg.rule, headway, omega)
+        insts = [self.instances[b] for b in rows.tolist()]
+        if self._bank is None:  # (reset: every row)
+            self._bank = DriverBank.of_instances(insts, len(self._mv_slots), self._mv_kwargs)
         else:
-            self._bank.drivers.headway[rows] = headway
-            self._bank.drivers.omega[rows] = omega
-            self._bank.start(rows)
+            self._bank.restart(rows, insts)
         self._clipped[rows] = 0
         w.refresh_neighbours()
 

@@ -11,15 +11,20 @@ the compiled kernels in order.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 
 from merge_marl import games
 from merge_marl.sim import road
 from merge_marl.sim.delay import DelayLine
+from merge_marl.sim.human import omega_from_headway, scenario_kwargs
 from merge_marl.sim.idm import (
     IDMParams,
     anticipate,
     check_rule,
+    driver_config,
     lag_step,
     param_vector,
     rate_bounds,
@@ -150,6 +155,20 @@ class Drivers:
                          self.lane_wait[r], self.courtesy[r], self.lateral[r])
 
 
+def idm_styles(instances: Sequence[Any], width: int,
+               omega: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Time headway (s) and style ``(len(instances), width)`` of the ``idm`` drivers of each
+    scenario instance's MVs, ``mv_k`` at column ``k``: its headway and ``omega(T)``, or the
+    ``omega`` override (columns past the instance's MVs: 1 s, no vehicle drives with them)."""
+    headway = np.ones((len(instances), width))
+    for j, inst in enumerate(instances):
+        given = np.asarray(inst.headway, dtype=np.float64)
+        headway[j, :given.size] = given
+    styles = (np.full(headway.shape, float(omega)) if omega is not None
+              else np.asarray(omega_from_headway(headway), dtype=np.float64))
+    return headway, styles
+
+
 class DriverBank:
     """The ``idm`` policy's drivers of a ``(B, M)`` batch, reaction delay included: each acts on
     the observation it received ``reaction_delay`` ago (:class:`merge_marl.sim.delay.DelayLine`;
@@ -158,13 +177,36 @@ class DriverBank:
     (float32), so a bank drives each vehicle to the bit as one ``idm`` policy per vehicle does
     (the policy itself is a 1 x 1 bank; the PettingZoo env drives its built-in MVs with one).
 
-    ``headway`` (s) and ``omega`` are ``(B, M)`` arrays, as for :class:`Drivers`."""
+    ``headway`` (s) and ``omega`` are ``(B, M)`` arrays, as for :class:`Drivers`;
+    :meth:`of_instances` builds the bank of scenario instances' MVs as the ``idm`` policy
+    builds each of them."""
 
     def __init__(self, params: IDMParams, rule: str, headway: np.ndarray,
-                 omega: np.ndarray) -> None:
+                 omega: np.ndarray, omega_override: float | None = None) -> None:
         self.drivers = Drivers(params, rule, headway, omega)
         self._delay = DelayLine(params.delay_steps)
         self._fresh = np.ones(headway.shape, dtype=np.bool_)
+        self._omega_override = omega_override
+
+    @classmethod
+    def of_instances(cls, instances: Sequence[Any], width: int,
+                     mv_kwargs: dict[str, Any]) -> DriverBank:
+        """The bank of ``instances``' MVs (row ``j`` = ``instances[j]``, ``width`` columns):
+        the ``idm`` policy's configuration from the scenario's driver fields with
+        ``mv_kwargs`` on top (:func:`merge_marl.sim.idm.driver_config`, as
+        :func:`merge_marl.envs.drivers.mv_factory` builds one policy), each MV's headway and
+        style (:func:`idm_styles`)."""
+        cfg = driver_config(**{**scenario_kwargs(instances[0]), **mv_kwargs})
+        return cls(cfg.params, cfg.rule, *idm_styles(instances, width, cfg.omega), cfg.omega)
+
+    def restart(self, rows: np.ndarray, instances: Sequence[Any]) -> None:
+        """New episodes ``instances`` in rows ``rows``: their MVs' headways and styles, and
+        every driver of those rows started afresh."""
+        headway, omega = idm_styles(instances, self.drivers.headway.shape[1],
+                                    self._omega_override)
+        self.drivers.headway[rows] = headway
+        self.drivers.omega[rows] = omega
+        self.start(rows)
 
     def start(self, index: np.ndarray | slice | tuple = slice(None)) -> None:
         """Start drivers afresh (all by default; ``index`` as for :meth:`Drivers.reset`): their
