@@ -59,7 +59,7 @@ from merge_marl.envs.vector_common import check_autoreset_mode, check_vector_arg
 from merge_marl.registry import Policy, get_factory
 from merge_marl.sim import road
 from merge_marl.sim.delay import DelayLine
-from merge_marl.sim.driver_bank import Drivers
+from merge_marl.sim.driver_bank import Drivers, idm_styles
 from merge_marl.sim.human import driver_kwargs, scenario_kwargs
 from merge_marl.sim.idm import driver_config
 from merge_marl.sim.observation import (
@@ -322,15 +322,9 @@ class MergeVectorEnv(VectorEnv):
         return insts
 
     def _per_env(self, insts: Sequence[ScenarioInstance]) -> tuple[np.ndarray, ...]:
-        """Headway (s), omega and horizon (steps) arrays of ``insts``, padded to the width."""
-        k, m = len(insts), self.n_slots - 1
-        headway = np.ones((k, m))
-        omega = np.full((k, m), 0.5)
-        for j, inst in enumerate(insts):
-            headway[j, :inst.n_mv] = inst.headway
-            omega[j, :inst.n_mv] = inst.omega
-        if self._omega_override is not None:
-            omega[:] = float(self._omega_override)
+        """Headway (s), omega (:func:`merge_marl.sim.driver_bank.idm_styles`) and horizon
+        (steps) arrays of ``insts``, padded to the width."""
+        headway, omega = idm_styles(insts, self.n_slots - 1, self._omega_override)
         horizon = np.array([min(self.max_cycles, round(inst.duration_s / road.TS))
                             for inst in insts], dtype=np.int64)
         return headway, omega, horizon
