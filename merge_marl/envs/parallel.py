@@ -486,17 +486,16 @@ class MergeParallelEnv(ParallelEnv):
         buf = self._act_buf
         self._fill_agents(buf, actions)
         drivers = [a for a in self._live if a in self._drivers] if self._drivers else ()
+        # name the agent before a built-in driver moves on (the agents' values only, so far)
+        if (drivers or self._bank is not None) and not np.isfinite(buf).all():
+            self._raise_not_finite(actions, buf)
         if self._bank is not None:
-            if not np.isfinite(buf).all():  # name the agent before a built-in driver moves on
-                self._raise_not_finite(actions, buf)
             with np.errstate(all="ignore"):  # the columns of MVs not on the road: ignored
                 accel, lateral = self._bank.act(self._mv_obs)
             slots, cols = self._bank_live
             buf[slots] = accel[0, cols]
             buf[self.n_slots + slots] = lateral[0, cols]
         if drivers:
-            if not np.isfinite(buf).all():  # name the agent before a built-in driver moves on
-                self._raise_not_finite(actions, buf)
             driven = {agent: self._drivers[agent].act(self._all_obs[agent])
                       for agent in drivers}
             av = next((a for a in drivers if agent_kind(a) == "av"), None)
