@@ -6,9 +6,11 @@ main-road drivers) is an agent of one TorchRL group through ``PettingZooWrapper(
 on the fixed roster (``roster="fixed"``); the other vehicles are the built-in drivers (MVs: the
 ``idm`` drivers; human ramp drivers: ``ramp-idm``; AVs, when the MVs train: ``--av-policy``).
 One actor network serves the whole group (each acts on its own observation,
-``share_params=True``); the critic is centralised (MAPPO: it sees every agent's observation).
-The reward is the env's default per-agent reward (docs/spec.md, "Rewards"); an absent
-vehicle's observation is zeros and its reward 0.
+``share_params=True``); the critic is centralised (MAPPO: it sees every agent's observation)
+or, with ``--critic local``, each agent's own (IPPO; the loss then runs over the transitions of
+the vehicles on the road only, the fixed roster's ``active`` flag). The reward is the env's
+per-agent reward (docs/spec.md, "Rewards"; ``--reward social`` for the social terms); an
+absent vehicle's observation is zeros and its reward 0.
 
 Run from the repo root with the ``marl`` extra (``pip install -e ".[marl]"``)::
 
@@ -115,12 +117,21 @@ def _offset_module(offset):
     return Offset()
 
 
-def make_modules(env, hidden: int, hold_speed_start: bool = False, relative: bool = False):
-    """The shared actor (TanhNormal inside the action box) and the centralised critic;
-    ``relative``: both start with :func:`_relative_module`."""
+def make_modules(env, hidden: int, hold_speed_start: bool = False, relative: bool = False,
+                 critic: str = "central", start_lateral: float = 0.0,
+                 last_gain: float = 1.0, init_scale: float | None = None):
+    """The shared actor (TanhNormal inside the action box) and the critic: centralised (MAPPO:
+    one value per agent from every agent's observation) or, ``critic="local"``, IPPO (one
+    value per agent from its own observation, the same network for every agent; both networks
+    are then plain MLPs over the last axis, so they also run on a flat batch of single-agent
+    transitions); ``relative``: both start with :func:`_relative_module`; ``last_gain``: the
+    actor's last layer's initial weights scaled by it and its bias zeroed (0.01: the mean
+    action starts at the offset's for every observation, as CleanRL's PPO initialises it);
+    ``init_scale``: the initial standard deviation of the pre-tanh Gaussian (None: 1, the
+    ``NormalParamExtractor`` default)."""
     import torch
     from tensordict.nn import NormalParamExtractor, TensorDictModule
-    from torchrl.modules import MultiAgentMLP, ProbabilisticActor, TanhNormal
+    from torchrl.modules import MLP, MultiAgentMLP, ProbabilisticActor, TanhNormal
 
     n_agents = len(env.group_map[GROUP])
     n_obs = env.observation_spec[GROUP, "observation"].shape[-1]
@@ -128,12 +139,29 @@ def make_modules(env, hidden: int, hold_speed_start: bool = False, relative: boo
     n_act = act_spec.shape[-1]
     low, high = act_spec.space.low[0], act_spec.space.high[0]
     first = [_relative_module(GROUP)] if relative else []
-    layers = [*first, MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=2 * n_act,
-                            n_agents=n_agents, centralised=False, share_params=True, depth=2,
-                            num_cells=hidden, activation_class=torch.nn.Tanh)]
-    if hold_speed_start:  # the squashed mean starts at acceleration 0, lateral speed 0
-        centre = torch.atanh((2.0 * (0.0 - low) / (high - low) - 1.0).float())
-        layers.append(_offset_module(torch.cat([centre, torch.zeros(n_act)])))
+    if critic == "local":
+        body = MLP(in_features=n_obs, out_features=2 * n_act, depth=2, num_cells=hidden,
+                   activation_class=torch.nn.Tanh)
+    else:
+        body = MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=2 * n_act,
+                             n_agents=n_agents, centralised=False, share_params=True, depth=2,
+                             num_cells=hidden, activation_class=torch.nn.Tanh)
+    if last_gain != 1.0:
+        last = [m for m in body.modules() if isinstance(m, torch.nn.Linear)][-1]
+        with torch.no_grad():
+            last.weight.mul_(last_gain)
+            last.bias.zero_()
+    layers = [*first, body]
+    centre = torch.zeros(n_act)
+    if hold_speed_start:  # the squashed mean starts at acceleration 0, lateral speed
+        start = torch.zeros(n_act)  # start_lateral (m/s; MVs: 0)
+        start[1:] = start_lateral if GROUP == "av" else 0.0
+        centre = torch.atanh((2.0 * (start - low) / (high - low) - 1.0).float())
+    # NormalParamExtractor's scale is softplus(x + inv_softplus(0.99)) + 0.01: 1 at x = 0
+    spread = torch.zeros(n_act) if init_scale is None else torch.full(
+        (n_act,), float(np.log(np.expm1(init_scale - 0.01)) - np.log(np.expm1(0.99))))
+    if hold_speed_start or init_scale is not None:
+        layers.append(_offset_module(torch.cat([centre, spread])))
     actor_net = torch.nn.Sequential(*layers, NormalParamExtractor())
     actor = ProbabilisticActor(
         module=TensorDictModule(actor_net, in_keys=[(GROUP, "observation")],
@@ -142,9 +170,13 @@ def make_modules(env, hidden: int, hold_speed_start: bool = False, relative: boo
         out_keys=[(GROUP, "action")], distribution_class=TanhNormal,
         distribution_kwargs={"low": low, "high": high},
         return_log_prob=True, log_prob_key=(GROUP, "sample_log_prob"))
-    value_net = MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=1, n_agents=n_agents,
-                              centralised=True, share_params=True, depth=2, num_cells=hidden,
-                              activation_class=torch.nn.Tanh)
+    if critic == "local":
+        value_net = MLP(in_features=n_obs, out_features=1, depth=2, num_cells=hidden,
+                        activation_class=torch.nn.Tanh)
+    else:
+        value_net = MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=1, n_agents=n_agents,
+                                  centralised=True, share_params=True, depth=2,
+                                  num_cells=hidden, activation_class=torch.nn.Tanh)
     critic = TensorDictModule(torch.nn.Sequential(*first, value_net) if first else value_net,
                               in_keys=[(GROUP, "observation")],
                               out_keys=[(GROUP, "state_value")])
@@ -175,6 +207,21 @@ def evaluate(actor, scenario: str, duration_s: float, seeds: list[int],
             "collision_episodes": int(sum(collisions)), "merged_share": float(np.mean(merged))}
 
 
+def _active_transitions(batch):
+    """The batch as single-agent transitions (IPPO), only those of vehicles on the road: the
+    fixed roster's absent vehicles (zero observation, reward 0, action ignored) would otherwise
+    fill most of the batch with transitions no action can change. Advantages and value targets
+    are computed before, over each agent's whole trajectory."""
+    from tensordict import TensorDict
+
+    group = batch[GROUP]
+    keys = ("observation", "action", "sample_log_prob")
+    flat = TensorDict({GROUP: group.select(*keys),
+                       "advantage": batch["advantage"], "value_target": batch["value_target"]},
+                      batch_size=group.batch_size)
+    return flat[group["info", "active"].bool()]
+
+
 def train(args: argparse.Namespace) -> dict:
     import torch
     from torchrl.collectors import Collector
@@ -187,7 +234,8 @@ def train(args: argparse.Namespace) -> dict:
     torch.set_num_threads(1)
     env = make_env(args.scenario, args.duration_s, args.train_seed, args.av_policy)
     actor, critic = make_modules(env, args.hidden, args.hold_speed_start,
-                                 args.relative_features)
+                                 args.relative_features, args.critic, args.start_lateral,
+                                 args.last_gain, args.init_scale)
     initial = {k: v.clone() for k, v in actor.state_dict().items()}
     collector = Collector(env, actor, frames_per_batch=args.frames_per_batch,
                                   total_frames=args.frames_per_batch * args.iterations,
@@ -211,10 +259,16 @@ def train(args: argparse.Namespace) -> dict:
         with torch.no_grad():
             loss.value_estimator(batch, params=loss.critic_network_params,
                                  target_params=loss.target_critic_network_params)
-        buffer.extend(batch.reshape(-1))
+        n_minibatches = args.frames_per_batch // args.minibatch
+        if args.critic == "local":
+            transitions = _active_transitions(batch)
+        else:
+            buffer.extend(batch.reshape(-1))
         for _ in range(args.epochs):
-            for _ in range(args.frames_per_batch // args.minibatch):
-                parts = loss(buffer.sample())
+            order = (torch.randperm(transitions.shape[0]).chunk(n_minibatches)
+                     if args.critic == "local" else [None] * n_minibatches)
+            for rows in order:
+                parts = loss(transitions[rows] if rows is not None else buffer.sample())
                 total = parts["loss_objective"] + parts["loss_critic"] + parts["loss_entropy"]
                 total.backward()
                 torch.nn.utils.clip_grad_norm_(loss.parameters(), 1.0)
@@ -274,9 +328,20 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--hold-speed-start", action="store_true",
                     help="offset the actor so that its mean action starts at acceleration 0 "
                          "(the box's centre brakes at -1.5 m/s^2)")
+    ap.add_argument("--start-lateral", type=float, default=0.0, metavar="M_PER_S",
+                    help="with --hold-speed-start and --group av: the lateral speed the mean "
+                         "action starts at (1.0: hold speed and steer in at once)")
+    ap.add_argument("--last-gain", type=float, default=1.0,
+                    help="scale the actor's last layer's initial weights (0.01: CleanRL's)")
+    ap.add_argument("--init-scale", type=float, default=None,
+                    help="initial standard deviation of the actor's pre-tanh Gaussian "
+                         "(default 1)")
     ap.add_argument("--relative-features", action="store_true",
                     help="a fixed first layer: neighbours' positions relative to the vehicle, "
                          "the AV layout's ids zeroed")
+    ap.add_argument("--critic", choices=("central", "local"), default="central",
+                    help="central: MAPPO (every agent's observation); local: IPPO (its own), "
+                         "the loss then over the transitions of vehicles on the road only")
     ap.add_argument("--reward", choices=("default", "social"), default="default",
                     help="the env's reward option (training and evaluation)")
     ap.add_argument("--social-weights", type=json.loads, default=None, metavar="JSON",

@@ -60,7 +60,10 @@ def test_torchrl_wrapper_checks_specs_and_rolls_out(scenario):
 
 
 @pytest.mark.parametrize("group", [[], ["--group", "mv", "--scenario", "inflow-25",
-                                         "--av-policy", "ramp-idm"]])
+                                         "--av-policy", "ramp-idm"],
+                                   ["--critic", "local", "--hold-speed-start",
+                                    "--start-lateral", "1.0", "--last-gain", "0.01",
+                                    "--init-scale", "0.3", "--relative-features"]])
 def test_the_mappo_example_trains_and_evaluates_at_a_tiny_budget(tmp_path, group):
     """benchmarks/train_mappo_torchrl.py (docs/rl.md's training runs: the AVs, the MVs) end to
     end at two iterations of 200 steps: a curve point per iteration, the network moved by the
@@ -84,3 +87,57 @@ def test_the_mappo_example_trains_and_evaluates_at_a_tiny_budget(tmp_path, group
     saved = json.loads((tmp_path / "result.json").read_text())
     assert saved["versions"]["torchrl"] and saved["args"]["train_seed"] == 910000
     assert (tmp_path / "curve.png").stat().st_size > 0
+
+
+def _mappo_module():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "benchmarks" / "train_mappo_torchrl.py"
+    spec = importlib.util.spec_from_file_location("train_mappo_torchrl", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_mappo_start_options_set_the_initial_mean_action_and_spread():
+    """``--hold-speed-start --start-lateral 1 --last-gain 0.01 --init-scale 0.3``: before any
+    update the actor's mean action is (0 m/s^2, 1 m/s) for every observation (to the
+    last layer's residual, 1% of its initial weights) and its pre-tanh spread 0.3."""
+    import torch
+
+    module = _mappo_module()
+    module.GROUP = "av"
+    env = module.make_env("inflow-100", 20.0, 0)
+    actor, _ = module.make_modules(env, 64, hold_speed_start=True, relative=True,
+                                   critic="local", start_lateral=1.0, last_gain=0.01,
+                                   init_scale=0.3)
+    td = env.rollout(5)  # a few observations, not only the reset's
+    out = actor.module[0](td)
+    low, high = (env.full_action_spec["av", "action"].space.low[0],
+                 env.full_action_spec["av", "action"].space.high[0])
+    mean = low + (torch.tanh(out["av", "loc"]) + 1.0) / 2.0 * (high - low)
+    assert torch.allclose(mean[..., 0], torch.zeros(()), atol=0.05)
+    assert torch.allclose(mean[..., 1], torch.ones(()), atol=0.05)
+    assert torch.allclose(out["av", "scale"], torch.full((), 0.3), atol=0.02)
+
+
+def test_the_ippo_loss_keeps_only_the_transitions_of_vehicles_on_the_road():
+    """``--critic local``: the batch becomes single-agent transitions of the agents whose
+    ``active`` flag is set at the step, with their advantages."""
+    import torch
+    from tensordict import TensorDict
+
+    module = _mappo_module()
+    module.GROUP = "av"
+    active = torch.tensor([[True, False, True], [False, False, True]])
+    adv = torch.arange(6.0).reshape(2, 3, 1)
+    batch = TensorDict({"av": TensorDict({
+        "observation": torch.arange(12.0).reshape(2, 3, 2),
+        "action": torch.zeros(2, 3, 2), "sample_log_prob": torch.zeros(2, 3),
+        "info": TensorDict({"active": active}, batch_size=(2, 3))}, batch_size=(2, 3)),
+        "advantage": adv, "value_target": adv + 10.0}, batch_size=(2,))
+    flat = module._active_transitions(batch)
+    assert flat.shape == (3,)
+    assert flat["advantage"].reshape(-1).tolist() == [0.0, 2.0, 5.0]
+    assert flat["av", "observation"][:, 0].tolist() == [0.0, 4.0, 10.0]
