@@ -304,7 +304,8 @@ def plot(result: dict, path: Path) -> None:
     ax.set_xlabel("environment steps")
     group = result["args"].get("group", "av").upper()
     ax.set_ylabel(f"mean {group} episode return")
-    ax.set_title(f"MAPPO, shared {group}s, {result['args']['scenario']}")
+    method = "IPPO" if result["args"].get("critic") == "local" else "MAPPO"
+    ax.set_title(f"{method}, shared {group}s, {result['args']['scenario']}")
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)

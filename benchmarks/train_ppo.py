@@ -94,6 +94,35 @@ def load_policy(model, vecnorm, path: Path, log_std: float) -> None:
     vecnorm.obs_rms.count = 1e7
 
 
+def _pair(text: str) -> tuple[float, float]:
+    try:
+        accel, lateral = (float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected ACCEL,LATERAL (two numbers), got {text!r}") from None
+    return accel, lateral
+
+
+def start_at(model, action: tuple[float, float], log_std: float) -> None:
+    """Start ``model``'s policy at ``action`` (m/s^2, m/s): the action layer's bias is the
+    action's unit-box value (the inverse of :func:`merge_marl.sim.road.scale_action`), its
+    weights keep SB3's initialisation (orthogonal, gain 0.01: the mean stays within about 1% of
+    the bias for every observation), and the Gaussian's log std is ``log_std``."""
+    import torch
+
+    from merge_marl.envs.actions import AV_ACTION_HIGH, AV_ACTION_LOW
+
+    low, high = AV_ACTION_LOW.astype(np.float64), AV_ACTION_HIGH.astype(np.float64)
+    unit = 2.0 * (np.asarray(action, dtype=np.float64) - low) / (high - low) - 1.0
+    if not np.all(np.abs(unit) <= 1.0):
+        raise ValueError(f"--start-action {action} is outside the AV's action box "
+                         f"[{low.tolist()}, {high.tolist()}]")
+    pol = model.policy
+    with torch.no_grad():
+        pol.action_net.bias.copy_(torch.as_tensor(unit, dtype=pol.action_net.bias.dtype))
+        pol.log_std.fill_(log_std)
+
+
 def export(model, vecnorm, path: Path, facts: dict) -> None:
     """The deterministic policy as plain arrays: ``W{k}``, ``b{k}`` of the MLP (tanh hidden
     layers, linear output = the Gaussian mean), ``obs_mean``, ``obs_var``, ``clip_obs``,
@@ -224,7 +253,15 @@ def main(argv: list[str] | None = None) -> int:
                     help="start from a shipped policy's weights and observation statistics "
                          "(e.g. policies/ppo_weights.npz; the value network starts afresh)")
     ap.add_argument("--init-log-std", type=float, default=-1.0,
-                    help="with --init-from: the Gaussian's log std to start from")
+                    help="with --init-from or --start-action: the Gaussian's log std to start "
+                         "from")
+    ap.add_argument("--start-action", type=_pair, default=None, metavar="ACCEL,LATERAL",
+                    help="from scratch, the policy's mean action starts at this action (m/s^2, "
+                         "m/s) for every observation: the action layer's bias set to it in the "
+                         "unit box (SB3 already scales that layer's initial weights by 0.01), "
+                         "the log std at --init-log-std")
+    ap.add_argument("--max-cycles", type=int, default=None,
+                    help="the vector env's episode length in steps (default: its own, 300)")
     ap.add_argument("--learning-rate", type=float, default=3e-4)
     ap.add_argument("--squash", action="store_true",
                     help="a tanh-squashed Gaussian with state-dependent exploration (SB3's "
@@ -267,6 +304,8 @@ def main(argv: list[str] | None = None) -> int:
 
     def training_env(reward: str, seed: int):
         weights = {"social_weights": args.social_weights} if reward == "social" else {}
+        if args.max_cycles is not None:
+            weights["max_cycles"] = args.max_cycles
         venv = SB3VecEnv.for_scenarios(scenarios, args.envs, normalize_actions=True,
                                        reward=reward, **weights)
         venv.seed(seed)
@@ -289,6 +328,8 @@ def main(argv: list[str] | None = None) -> int:
                         seed=args.seed % 2**31, device="cpu", verbose=0, **squash)
             if args.init_from:
                 load_policy(model, fresh, args.init_from, args.init_log_std)
+            elif args.start_action is not None:
+                start_at(model, args.start_action, args.init_log_std)
             model.learn(total_timesteps=steps, callback=curve)
         else:  # same network, observation statistics carried on, reward statistics afresh
             fresh.obs_rms = vecnorm.obs_rms
@@ -303,6 +344,10 @@ def main(argv: list[str] | None = None) -> int:
              "training_seed": args.seed,
              "init_from": (None if args.init_from is None else
                            {"weights": args.init_from.name, "log_std": args.init_log_std}),
+             "start_action": (None if args.start_action is None else
+                              {"action": list(args.start_action),
+                               "log_std": args.init_log_std}),
+             "max_cycles": args.max_cycles,
              "learning_rate": args.learning_rate,
              "warm_start": ({"reward": "default", "env_steps": warm_steps,
                              "then_seed": args.seed + 5000} if warm_steps else None),
