@@ -1,11 +1,12 @@
-"""The mixed-autonomy sweep: every AV planner on the four inflow presets (AV share 10, 25, 33,
+"""The mixed-autonomy sweep: every AV planner (the four and the learned ``dagger-egt``) on the
+four inflow presets (AV share 10, 25, 33,
 100% of the ramp arrivals), plus the same traffic with human ramp drivers only (AV share 0,
 ``benchmarks/scenarios/inflow-0.toml``), on the same seeds; 120 s episodes. ``--lanes 2``: the
 two-lane presets (``inflow2-*``) and their
 human-only demand (``benchmarks/scenarios/inflow2-0.toml``), with the lane columns
 (throughput per lane, MV lane changes per vehicle-km, courtesy lane changes per merge).
 
-    python benchmarks/mixed_autonomy.py                      # 4 planners x 4 shares x 20 seeds
+    python benchmarks/mixed_autonomy.py                      # 5 policies x 4 shares x 20 seeds
     python benchmarks/mixed_autonomy.py --seeds 4 --out /tmp/ma   # a quick look
     python benchmarks/mixed_autonomy.py --mv-model v2 --out results/mixed_autonomy_v2
 
@@ -34,7 +35,7 @@ from merge_marl.eval.runner import default_workers, make_tasks, run_sweep
 from merge_marl.sim.human import MV_MODELS
 from merge_marl.sim.scenario import get_scenario
 
-PLANNERS = ("egt", "ne-mpc", "se-mpc", "pgame")
+PLANNERS = ("egt", "ne-mpc", "se-mpc", "pgame", "dagger-egt")
 PRESETS = ("inflow-10", "inflow-25", "inflow-33", "inflow-100")
 HUMANS = str(Path(__file__).with_name("scenarios") / "inflow-0.toml")
 #: ``--lanes 2``: the two-lane presets (1,520 + 480 veh/h) and their human-only demand

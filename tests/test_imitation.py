@@ -1,0 +1,95 @@
+"""The imitation policy (``dagger-egt``): NumPy inference equals the training network's (golden
+file, no torch needed), the policy is registered and checks its input, it drives every AV of an
+inflow episode, and the training script runs end to end at a tiny budget (``rl`` marker: it
+needs torch)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import merge_marl
+from merge_marl.policies.imitation import WEIGHTS, ImitationPolicy, training_facts
+from merge_marl.policies.ppo import unit_actions
+from merge_marl.registry import make_policy, policy_info
+from merge_marl.sim.observation import AV_OBS_DIM
+from merge_marl.sim.road import scale_action
+
+GOLDEN = Path(__file__).parent / "data" / "imitation_egt_golden.npz"
+
+
+def _script():
+    path = Path(__file__).parents[1] / "benchmarks" / "train_imitation.py"
+    spec = importlib.util.spec_from_file_location("train_imitation", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_numpy_inference_matches_the_training_network_golden_file():
+    with np.load(GOLDEN) as z:
+        obs, want = z["obs"], z["actions"]
+    assert len(obs) >= 100 and obs.shape[1] == AV_OBS_DIM
+    got = unit_actions(obs, WEIGHTS)
+    assert np.max(np.abs(got - want)) <= 1e-5
+    # the policy's action is that unit action on the AV's box
+    policy = make_policy("dagger-egt")
+    policy.reset("av_0", 0)
+    assert np.allclose(policy.act(obs[0]), scale_action(want[0]), atol=1e-4)
+
+
+def test_registered_documented_and_checks_its_input():
+    info = policy_info("dagger-egt")
+    assert info["role"] == "av" and "EGT" in info["description"]
+    facts = training_facts()
+    assert facts["samples"] > 0 and facts["training_seed"] >= 900000
+    assert all(s.startswith("inflow") for s in facts["scenarios"])
+    p = make_policy("dagger-egt")
+    p.reset("av_5", 0)  # any AV of a multi-AV inflow
+    with pytest.raises(ValueError, match="non-finite"):
+        p.act(np.full(AV_OBS_DIM, np.nan, dtype=np.float32))
+    with pytest.raises(ValueError, match="av_k"):
+        p.reset("mv_0")
+    with pytest.raises(ValueError, match="not found"):
+        ImitationPolicy("/no/such/weights.npz")
+
+
+def test_it_drives_every_av_of_an_inflow_episode():
+    """One network for every AV: a scored 30 s episode of the all-AV preset, each AV with an
+    instance of its own."""
+    ep = merge_marl.run_episode("inflow-100", "dagger-egt", 0, duration_s=30.0)
+    m = ep.metrics
+    assert m["av_merge_rate"] == m["av_merge_rate"]  # a number: AVs entered and were scored
+    assert 0.0 <= m["av_merge_rate"] <= 1.0 and m["throughput_vph"] > 0
+
+
+def test_the_unit_box_map_inverts_scale_action():
+    to_unit = _script().to_unit
+    assert np.allclose(to_unit([-6.0, -1.5]), [-1.0, -1.0])
+    assert np.allclose(to_unit([3.0, 1.5]), [1.0, 1.0])
+    assert np.allclose(to_unit([0.0, 1.0]), [1.0 / 3.0, 2.0 / 3.0])  # hold speed, steer in
+    u = np.random.default_rng(0).uniform(-1, 1, (20, 2))
+    assert np.allclose(to_unit(scale_action(u)), u)
+
+
+@pytest.mark.rl
+def test_the_training_script_runs_at_a_tiny_budget(tmp_path):
+    """benchmarks/train_imitation.py end to end: two rounds (the expert drives, then the
+    network), the weights, the golden file (NumPy equal to torch), the curve and the facts."""
+    pytest.importorskip("torch")
+    module = _script()
+    assert module.main(["--scenarios", "inflow-100", "--rounds", "2", "--rows", "2", "--steps",
+                        "300", "--epochs", "2",
+                        "--out", str(tmp_path)]) == 0
+    weights = tmp_path / "policies" / "imitation_egt_weights.npz"
+    with np.load(tmp_path / "tests" / "data" / "imitation_egt_golden.npz") as z:
+        assert np.max(np.abs(unit_actions(z["obs"], weights) - z["actions"])) <= 1e-5
+    saved = json.loads((tmp_path / "results" / "imitation_egt_training.json").read_text())
+    assert [r["driver"] for r in saved["rounds"]] == ["expert", "network"]
+    assert saved["rounds"][1]["samples"] > saved["rounds"][0]["samples"] > 0
+    assert saved["facts"]["versions"]["torch"]
+    assert (tmp_path / "docs" / "figures" / "imitation_egt_training.png").stat().st_size > 0
