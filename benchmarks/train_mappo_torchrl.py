@@ -10,7 +10,9 @@ One actor network serves the whole group (each acts on its own observation,
 or, with ``--critic local``, each agent's own (IPPO; the loss then runs over the transitions of
 the vehicles on the road only, the fixed roster's ``active`` flag). The reward is the env's
 per-agent reward (docs/spec.md, "Rewards"; ``--reward social`` for the social terms); an
-absent vehicle's observation is zeros and its reward 0.
+absent vehicle's observation is zeros and its reward 0. ``--init-from NPZ`` starts the IPPO
+actor from a shipped policy's network (``dagger-egt``'s: its deterministic action is then that
+policy's).
 
 Run from the repo root with the ``marl`` extra (``pip install -e ".[marl]"``)::
 
@@ -41,6 +43,7 @@ import merge_marl
 from merge_marl.eval.provenance import library_versions
 
 GROUPS = ("av", "mv")
+OBS_SCALE = 1.0 / 50.0  # the env's observations, scaled for the networks
 GROUP = "av"  # the trained kind: set by --group
 REWARD: dict = {}  # the env's reward option: set by --reward and --social-weights
 
@@ -60,7 +63,7 @@ def make_env(scenario: str, duration_s: float, seed: int, av_policy: str | None 
                                         av_policy=None if GROUP == "av" else av_policy,
                                         **REWARD),
             use_mask=True, seed=seed)
-    return TransformedEnv(base, ObservationNorm(loc=0.0, scale=1.0 / 50.0,
+    return TransformedEnv(base, ObservationNorm(loc=0.0, scale=OBS_SCALE,
                                                 in_keys=[(GROUP, "observation")],
                                                 standard_normal=False)).append_transform(
         RewardSum(in_keys=[(GROUP, "reward")], out_keys=[(GROUP, "episode_reward")]))
@@ -117,9 +120,51 @@ def _offset_module(offset):
     return Offset()
 
 
+def _loaded_body(path: Path, n_act: int):
+    """The actor's body from a shipped policy's weights file (the ``ppo`` layout with a tanh
+    output, e.g. ``policies/imitation_egt_weights.npz``), trainable: the env's observation
+    scaling undone, the file's normalisation (fixed), its MLP; the output is the file's
+    pre-tanh action (the TanhNormal's location, so the deterministic action is the shipped
+    policy's) and zeros for the scale part (set by ``init_scale``)."""
+    import torch
+
+    with np.load(path) as z:
+        d = {k: z[k] for k in z.files}
+    if not bool(d.get("squash", False)):
+        raise ValueError(f"{path}: --init-from needs a network with a tanh output")
+    n = sum(1 for k in d if k.startswith("W"))
+    layers: list = []
+    for k in range(n):
+        lin = torch.nn.Linear(d[f"W{k}"].shape[1], d[f"W{k}"].shape[0])
+        with torch.no_grad():
+            lin.weight.copy_(torch.as_tensor(d[f"W{k}"], dtype=torch.float32))
+            lin.bias.copy_(torch.as_tensor(d[f"b{k}"], dtype=torch.float32))
+        layers += [lin, torch.nn.Tanh()] if k < n - 1 else [lin]
+    if layers[-1].out_features != n_act:
+        raise ValueError(f"{path}: its network has {layers[-1].out_features} outputs, the "
+                         f"group's action {n_act}")
+
+    class Loaded(torch.nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.register_buffer("mean", torch.as_tensor(d["obs_mean"], dtype=torch.float32))
+            self.register_buffer("std", torch.as_tensor(
+                np.sqrt(d["obs_var"] + float(d["epsilon"])), dtype=torch.float32))
+            self.clip = float(d["clip_obs"])
+            self.net = torch.nn.Sequential(*layers)
+
+        def forward(self, x):
+            z = ((x / OBS_SCALE - self.mean) / self.std).clamp(-self.clip, self.clip)
+            u = self.net(z)
+            return torch.cat([u, torch.zeros_like(u)], dim=-1)
+
+    return Loaded()
+
+
 def make_modules(env, hidden: int, hold_speed_start: bool = False, relative: bool = False,
                  critic: str = "central", start_lateral: float = 0.0,
-                 last_gain: float = 1.0, init_scale: float | None = None):
+                 last_gain: float = 1.0, init_scale: float | None = None,
+                 init_from: Path | None = None):
     """The shared actor (TanhNormal inside the action box) and the critic: centralised (MAPPO:
     one value per agent from every agent's observation) or, ``critic="local"``, IPPO (one
     value per agent from its own observation, the same network for every agent; both networks
@@ -128,7 +173,8 @@ def make_modules(env, hidden: int, hold_speed_start: bool = False, relative: boo
     actor's last layer's initial weights scaled by it and its bias zeroed (0.01: the mean
     action starts at the offset's for every observation, as CleanRL's PPO initialises it);
     ``init_scale``: the initial standard deviation of the pre-tanh Gaussian (None: 1, the
-    ``NormalParamExtractor`` default)."""
+    ``NormalParamExtractor`` default); ``init_from``: the actor's body is that weights file's
+    network (:func:`_loaded_body`; IPPO only, no relative layer in the actor)."""
     import torch
     from tensordict.nn import NormalParamExtractor, TensorDictModule
     from torchrl.modules import MLP, MultiAgentMLP, ProbabilisticActor, TanhNormal
@@ -139,7 +185,12 @@ def make_modules(env, hidden: int, hold_speed_start: bool = False, relative: boo
     n_act = act_spec.shape[-1]
     low, high = act_spec.space.low[0], act_spec.space.high[0]
     first = [_relative_module(GROUP)] if relative else []
-    if critic == "local":
+    if init_from is not None:
+        if critic != "local" or hold_speed_start or last_gain != 1.0:
+            raise ValueError("--init-from goes with --critic local, without --hold-speed-start "
+                             "and --last-gain")
+        body = _loaded_body(init_from, n_act)
+    elif critic == "local":
         body = MLP(in_features=n_obs, out_features=2 * n_act, depth=2, num_cells=hidden,
                    activation_class=torch.nn.Tanh)
     else:
@@ -151,7 +202,7 @@ def make_modules(env, hidden: int, hold_speed_start: bool = False, relative: boo
         with torch.no_grad():
             last.weight.mul_(last_gain)
             last.bias.zero_()
-    layers = [*first, body]
+    layers = [body] if init_from is not None else [*first, body]
     centre = torch.zeros(n_act)
     if hold_speed_start:  # the squashed mean starts at acceleration 0, lateral speed
         start = torch.zeros(n_act)  # start_lateral (m/s; MVs: 0)
@@ -235,7 +286,7 @@ def train(args: argparse.Namespace) -> dict:
     env = make_env(args.scenario, args.duration_s, args.train_seed, args.av_policy)
     actor, critic = make_modules(env, args.hidden, args.hold_speed_start,
                                  args.relative_features, args.critic, args.start_lateral,
-                                 args.last_gain, args.init_scale)
+                                 args.last_gain, args.init_scale, args.init_from)
     initial = {k: v.clone() for k, v in actor.state_dict().items()}
     collector = Collector(env, actor, frames_per_batch=args.frames_per_batch,
                                   total_frames=args.frames_per_batch * args.iterations,
@@ -269,7 +320,9 @@ def train(args: argparse.Namespace) -> dict:
                      if args.critic == "local" else [None] * n_minibatches)
             for rows in order:
                 parts = loss(transitions[rows] if rows is not None else buffer.sample())
-                total = parts["loss_objective"] + parts["loss_critic"] + parts["loss_entropy"]
+                total = parts["loss_critic"]
+                if it >= args.critic_warmup:  # (before: the critic alone learns)
+                    total = total + parts["loss_objective"] + parts["loss_entropy"]
                 total.backward()
                 torch.nn.utils.clip_grad_norm_(loss.parameters(), 1.0)
                 optim.step()
@@ -337,6 +390,11 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--init-scale", type=float, default=None,
                     help="initial standard deviation of the actor's pre-tanh Gaussian "
                          "(default 1)")
+    ap.add_argument("--init-from", type=Path, default=None, metavar="NPZ",
+                    help="with --critic local: start the actor from a shipped policy's "
+                         "network (e.g. policies/imitation_egt_weights.npz, dagger-egt)")
+    ap.add_argument("--critic-warmup", type=int, default=0, metavar="ITERATIONS",
+                    help="train only the critic for this many first iterations")
     ap.add_argument("--relative-features", action="store_true",
                     help="a fixed first layer: neighbours' positions relative to the vehicle, "
                          "the AV layout's ids zeroed")
@@ -358,7 +416,7 @@ def main(argv: list[str] | None = None) -> dict:
     if args.frames_per_batch % args.minibatch:
         ap.error("--frames-per-batch must be a multiple of --minibatch")
     result = train(args)
-    (args.out / "result.json").write_text(json.dumps(result, indent=1))
+    (args.out / "result.json").write_text(json.dumps(result, indent=1, default=str))
     plot(result, args.out / "curve.png")
     ev = result["eval"]
     print(f"fresh seeds {args.eval_seeds[0]}-{args.eval_seeds[-1]}: trained mean return "

@@ -9,9 +9,11 @@ episode)."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 import merge_marl
+from merge_marl.policies.imitation import WEIGHTS as IMITATION_WEIGHTS
 
 pytestmark = pytest.mark.marl
 torch = pytest.importorskip("torch")
@@ -63,7 +65,10 @@ def test_torchrl_wrapper_checks_specs_and_rolls_out(scenario):
                                          "--av-policy", "ramp-idm"],
                                    ["--critic", "local", "--hold-speed-start",
                                     "--start-lateral", "1.0", "--last-gain", "0.01",
-                                    "--init-scale", "0.3", "--relative-features"]])
+                                    "--init-scale", "0.3", "--relative-features"],
+                                   ["--critic", "local", "--init-from",
+                                    str(IMITATION_WEIGHTS), "--init-scale", "0.05",
+                                    "--critic-warmup", "1", "--reward", "social"]])
 def test_the_mappo_example_trains_and_evaluates_at_a_tiny_budget(tmp_path, group):
     """benchmarks/train_mappo_torchrl.py (docs/rl.md's training runs: the AVs, the MVs) end to
     end at two iterations of 200 steps: a curve point per iteration, the network moved by the
@@ -141,3 +146,27 @@ def test_the_ippo_loss_keeps_only_the_transitions_of_vehicles_on_the_road():
     assert flat.shape == (3,)
     assert flat["advantage"].reshape(-1).tolist() == [0.0, 2.0, 5.0]
     assert flat["av", "observation"][:, 0].tolist() == [0.0, 4.0, 10.0]
+
+
+def test_the_actor_started_from_dagger_egt_acts_as_the_shipped_policy():
+    """``--init-from policies/imitation_egt_weights.npz``: before any update the actor's
+    deterministic action is ``dagger-egt``'s on the same (unscaled) observation."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from merge_marl.policies.imitation import WEIGHTS, ImitationPolicy
+
+    module = _mappo_module()
+    module.GROUP = "av"
+    env = module.make_env("inflow-100", 30.0, 0)
+    actor, _ = module.make_modules(env, 64, critic="local", init_scale=0.05, init_from=WEIGHTS)
+    td = env.rollout(300)  # the whole 30 s episode: AVs enter and merge
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        out = actor(td.clone())
+    got = out["av", "action"].numpy().reshape(-1, 2)
+    obs = (td["av", "observation"].numpy() / module.OBS_SCALE).reshape(got.shape[0], -1)
+    policy = ImitationPolicy()
+    policy.reset("av_0")
+    want = np.array([policy.act(o) for o in obs])
+    assert (np.abs(obs).sum(axis=1) > 0).sum() >= 20  # AVs on the road, not only zeros
+    assert np.max(np.abs(got - want)) < 1e-5
+    assert torch.allclose(out["av", "scale"], torch.full((), 0.05), atol=1e-6)
