@@ -1,5 +1,5 @@
-"""Train a parameter-shared AV policy for inflow traffic by imitating a planner (DAgger), on the
-inflow vector env; export it as NumPy inference.
+"""Train a parameter-shared AV policy by imitating a planner (DAgger) on the vector env, of inflow
+traffic (every AV) or of the single-AV families; export it as NumPy inference.
 
 Every AV of every row of :class:`merge_marl.envs.traffic_vector.MergeTrafficVectorEnv` has a
 shadow instance of the expert planner (default ``egt``), built and reset as the PettingZoo env
@@ -7,7 +7,8 @@ builds a built-in AV driver (:func:`merge_marl.envs.drivers.av_factory`, reset w
 enters the road) and fed the AV's observation every step; its action is the label. Round 0 the
 expert drives (behaviour cloning); in every later round the network trained so far drives and
 the expert only labels the states the network reaches (DAgger, Ross, Gordon & Bagnell 2011,
-with beta = 0 after the first round), and the network is fitted on all the rounds' data: a new
+with beta = 0 after the first round; a Table II or random scenario, ``MergeVectorEnv``: its one
+AV, on the road for the whole episode), and the network is fitted on all the rounds' data: a new
 network every round, or with ``--warm-start`` the same one trained on (``--warm-epochs`` over
 all the data a round, the observation statistics of round 0). A tenth of every round's samples
 is held out of every fit; the held-out error is reported per round. One network serves every
@@ -63,13 +64,42 @@ def to_unit(action: np.ndarray) -> np.ndarray:
     return 2.0 * (np.asarray(action, dtype=np.float64) - LOW) / (HIGH - LOW) - 1.0
 
 
+class _PerAV:
+    """A vector env seen per AV: the inflow env as it is (observations ``(B, E, D)``, infos
+    ``active`` and ``merged`` per AV); a Table II or random one (``MergeVectorEnv``, one AV
+    always on the road) with an AV axis of 1 and ``active`` all true."""
+
+    def __init__(self, env: Any) -> None:
+        self.env = env
+        self.single = not hasattr(env, "n_av")
+        self.n_av = 1 if self.single else env.n_av
+
+    @property
+    def instances(self) -> list[Any]:
+        return self.env.instances
+
+    def _view(self, obs: np.ndarray, info: dict) -> tuple[np.ndarray, dict]:
+        if not self.single:
+            return obs, info
+        return obs[:, None], {**info, "active": np.ones((len(obs), 1), dtype=bool),
+                              "merged": np.asarray(info["merged"], dtype=bool)[:, None]}
+
+    def reset(self, seed: int) -> tuple[np.ndarray, dict]:
+        return self._view(*self.env.reset(seed=seed))
+
+    def step(self, action: np.ndarray):
+        obs, reward, term, trunc, info = self.env.step(action[:, 0] if self.single else action)
+        obs, info = self._view(obs, info)
+        return obs, reward, term, trunc, info
+
+
 def collect(scenario: str, rows: int, steps: int, seed: int, expert: str,
             learner: dict[str, Any] | None, max_cycles: int) -> dict[str, Any]:
     """``steps`` steps of ``rows`` rows: every AV on the road labelled by its own shadow
     ``expert``; the AVs driven by the expert (``learner=None``) or by the network
     ``learner`` (its weights dict). Returns the observations, the unit-box labels and the
     driving policy's episode outcomes (the episodes that ended within the steps)."""
-    env = merge_marl.vector_env(rows, scenario, max_cycles=max_cycles)  # NEXT_STEP autoreset
+    env = _PerAV(merge_marl.vector_env(rows, scenario, max_cycles=max_cycles))  # NEXT_STEP
     new_expert = av_factory(expert, env.n_av)
     obs, info = env.reset(seed=seed)
     shadows: list[list[Any]] = [[None] * env.n_av for _ in range(rows)]
@@ -180,7 +210,7 @@ def torch_actions(net: Any, weights: dict[str, Any], obs: np.ndarray) -> np.ndar
         return torch.tanh(net(torch.as_tensor(x))).numpy().astype(np.float64)
 
 
-def figure(rounds: list[dict], path: Path, name: str) -> None:
+def figure(rounds: list[dict], path: Path, name: str, scenarios: list[str]) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -197,7 +227,8 @@ def figure(rounds: list[dict], path: Path, name: str) -> None:
     ax1.legend(fontsize=8)
     for ax in (ax0, ax1):
         ax.grid(alpha=0.3)
-    fig.suptitle(f"{name}: imitation of the planner on the inflow vector env", fontsize=9)
+    fig.suptitle(f"{name}: DAgger imitation of the planner on the vector env "
+                 f"({', '.join(scenarios)})", fontsize=9)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
@@ -298,7 +329,8 @@ def main(argv: list[str] | None = None) -> int:
     results = base / "results" / f"{args.name}_training.json"
     results.parent.mkdir(parents=True, exist_ok=True)
     results.write_text(json.dumps({"facts": facts, "rounds": rounds}, indent=2) + "\n")
-    figure(rounds, base / "docs" / "figures" / f"{args.name}_training.png", args.name)
+    figure(rounds, base / "docs" / "figures" / f"{args.name}_training.png", args.name,
+           scenarios)
     print(json.dumps(facts))
     return 0
 

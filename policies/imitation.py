@@ -18,6 +18,9 @@ m/s^2, ``[-1.5, 1.5]`` m/s). The forward pass is :mod:`merge_marl.policies.ppo`'
 weights layout). No torch at run time; weights in ``imitation_egt_weights.npz`` beside this
 module.
 
+``dagger-egt-single`` (:class:`SingleAVImitationPolicy`) is the same method on the single-AV
+families (S1, S2, S3 and the random family), weights ``imitation_egt_single_weights.npz``.
+
 It is memoryless: EGT's online style estimate, probing phase and MPC plan are not in its
 input, only what one observation shows.
 """
@@ -68,3 +71,19 @@ class ImitationPolicy:
             raise ValueError("ImitationPolicy got a non-finite observation")
         u = np.clip(_forward(self._net, obs), -1.0, 1.0)
         return scale_action(u).astype(np.float32)
+
+
+#: The Table II and random families' network (``benchmarks/train_imitation.py --scenarios
+#: S1,S2,S3,random --max-cycles 300 --seed 958000 --name imitation_egt_single``).
+WEIGHTS_SINGLE = Path(__file__).with_name("imitation_egt_single_weights.npz")
+
+
+class SingleAVImitationPolicy(ImitationPolicy):
+    """AV policy: the imitation network trained on the single-AV families (S1, S2, S3 and the
+    random family; the same method and inference as :class:`ImitationPolicy`)."""
+
+    description = ("a network imitating EGT on the Table II and random families (DAgger on "
+                   "the vector env), NumPy inference")
+
+    def __init__(self, weights: str | Path = WEIGHTS_SINGLE) -> None:
+        super().__init__(weights)

@@ -13,13 +13,20 @@ import numpy as np
 import pytest
 
 import merge_marl
-from merge_marl.policies.imitation import WEIGHTS, ImitationPolicy, training_facts
+from merge_marl.policies.imitation import (
+    WEIGHTS,
+    WEIGHTS_SINGLE,
+    ImitationPolicy,
+    SingleAVImitationPolicy,
+    training_facts,
+)
 from merge_marl.policies.ppo import unit_actions
 from merge_marl.registry import make_policy, policy_info
 from merge_marl.sim.observation import AV_OBS_DIM
 from merge_marl.sim.road import scale_action
 
 GOLDEN = Path(__file__).parent / "data" / "imitation_egt_golden.npz"
+GOLDEN_SINGLE = Path(__file__).parent / "data" / "imitation_egt_single_golden.npz"
 
 
 def _script():
@@ -40,6 +47,24 @@ def test_numpy_inference_matches_the_training_network_golden_file():
     policy = make_policy("dagger-egt")
     policy.reset("av_0", 0)
     assert np.allclose(policy.act(obs[0]), scale_action(want[0]), atol=1e-4)
+
+
+def test_the_single_av_network_matches_its_golden_file_and_is_registered():
+    """``dagger-egt-single`` (S1-S3 and the random family): the same checks."""
+    with np.load(GOLDEN_SINGLE) as z:
+        obs, want = z["obs"], z["actions"]
+    assert len(obs) >= 100
+    assert np.max(np.abs(unit_actions(obs, WEIGHTS_SINGLE) - want)) <= 1e-5
+    info = policy_info("dagger-egt-single")
+    assert info["role"] == "av" and "random" in info["description"]
+    facts = training_facts(WEIGHTS_SINGLE)
+    assert facts["scenarios"] == ["S1", "S2", "S3", "random"] and len(facts["curve"]) == 32
+    policy = make_policy("dagger-egt-single")
+    assert isinstance(policy, SingleAVImitationPolicy)
+    policy.reset("av_0", 0)
+    assert np.allclose(policy.act(obs[0]), scale_action(want[0]), atol=1e-4)
+    ep = merge_marl.run_episode("S1", "dagger-egt-single", 0)
+    assert ep.metrics["merged"] and not ep.metrics["collision"]
 
 
 def test_registered_documented_and_checks_its_input():
