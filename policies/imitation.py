@@ -30,11 +30,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from merge_marl.policies.ppo import _forward, _load
+from merge_marl.policies.ppo import PPOPolicy
 from merge_marl.policies.ppo import training_facts as _facts
-from merge_marl.sim.road import scale_action
 
 WEIGHTS = Path(__file__).with_name("imitation_egt_weights.npz")
 
@@ -44,33 +41,16 @@ def training_facts(path: str | Path = WEIGHTS) -> dict[str, Any]:
     return _facts(path)
 
 
-class ImitationPolicy:
-    """AV policy: the shipped imitation network (module docstring), deterministic."""
+class ImitationPolicy(PPOPolicy):
+    """AV policy: the shipped imitation network (module docstring), deterministic; the input
+    checks and the inference are :class:`merge_marl.policies.ppo.PPOPolicy`'s."""
 
-    role = "av"
     description = "a network imitating EGT (DAgger on the inflow vector env), NumPy inference"
 
     def __init__(self, weights: str | Path = WEIGHTS) -> None:
-        weights = Path(weights)
-        if not weights.is_file():
-            raise ValueError(f"imitation weights not found: {weights}")
-        self.weights = weights
-        self._net = _load(str(weights))
+        super().__init__(weights)
         if not self._net["squash"]:
             raise ValueError(f"{weights} is not an imitation network (no tanh output)")
-        self.last_decision: dict = {}
-
-    def reset(self, agent: str, seed: int | None = None) -> None:
-        if not agent.startswith("av_"):
-            raise ValueError(f"ImitationPolicy drives an AV (av_k), not {agent!r}")
-        self.last_decision = {"decision": "learned"}
-
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        obs = np.asarray(obs)
-        if not np.all(np.isfinite(obs)):
-            raise ValueError("ImitationPolicy got a non-finite observation")
-        u = np.clip(_forward(self._net, obs), -1.0, 1.0)
-        return scale_action(u).astype(np.float32)
 
 
 #: The Table II and random families' network (``benchmarks/train_imitation.py --scenarios

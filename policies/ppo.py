@@ -82,19 +82,19 @@ class PPOPolicy:
     def __init__(self, weights: str | Path = WEIGHTS) -> None:
         weights = Path(weights)
         if not weights.is_file():
-            raise ValueError(f"PPO weights not found: {weights}")
+            raise ValueError(f"{type(self).__name__} weights not found: {weights}")
         self.weights = weights
         self._net = _load(str(weights))
         self.last_decision: dict = {}
 
     def reset(self, agent: str, seed: int | None = None) -> None:
         if not agent.startswith("av_"):
-            raise ValueError(f"PPOPolicy drives an AV (av_k), not {agent!r}")
+            raise ValueError(f"{type(self).__name__} drives an AV (av_k), not {agent!r}")
         self.last_decision = {"decision": "learned"}
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs)
         if not np.all(np.isfinite(obs)):
-            raise ValueError("PPOPolicy got a non-finite observation")
+            raise ValueError(f"{type(self).__name__} got a non-finite observation")
         u = np.clip(_forward(self._net, obs), -1.0, 1.0)
         return scale_action(u).astype(np.float32)

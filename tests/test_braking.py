@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from benchmark_scripts import load_benchmark
 from traj_builders import make_traj
 
 import merge_marl
@@ -101,19 +102,8 @@ def test_a_blind_merge_induces_hard_braking_that_the_platoon_alone_does_not():
     assert 0 < sum(n > 0 for n in induced) < 20, induced
 
 
-def _driver_card():
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "driver_card.py"
-    spec = importlib.util.spec_from_file_location("bench_driver_card", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def test_driver_card_tables_and_targets_from_hand_built_rows():
-    card = _driver_card()
+    card = load_benchmark("driver_card")
 
     def row(policy, family, induced_3=0, induced_limit=0, jerk=2.0, collision=False,
             start_limit=False):
@@ -144,7 +134,7 @@ def test_driver_card_tables_and_targets_from_hand_built_rows():
 def test_driver_card_standstill_target_from_hand_built_rows():
     """The AV standing still in at most 1 of 15 Table II episodes: 1 of 15 passes, 2 of 15
     fail; random-family episodes do not count."""
-    card = _driver_card()
+    card = load_benchmark("driver_card")
 
     def row(family, stood):
         return {"policy": "ne-mpc", "family": family, "seed": 0, "collision": False,

@@ -5,12 +5,12 @@ needs torch)."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
+from benchmark_scripts import load_benchmark
 
 import merge_marl
 from merge_marl.policies.imitation import (
@@ -27,14 +27,6 @@ from merge_marl.sim.road import scale_action
 
 GOLDEN = Path(__file__).parent / "data" / "imitation_egt_golden.npz"
 GOLDEN_SINGLE = Path(__file__).parent / "data" / "imitation_egt_single_golden.npz"
-
-
-def _script():
-    path = Path(__file__).parents[1] / "benchmarks" / "train_imitation.py"
-    spec = importlib.util.spec_from_file_location("train_imitation", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_numpy_inference_matches_the_training_network_golden_file():
@@ -93,7 +85,7 @@ def test_it_drives_every_av_of_an_inflow_episode():
 
 
 def test_the_unit_box_map_inverts_scale_action():
-    to_unit = _script().to_unit
+    to_unit = load_benchmark("train_imitation").to_unit
     assert np.allclose(to_unit([-6.0, -1.5]), [-1.0, -1.0])
     assert np.allclose(to_unit([3.0, 1.5]), [1.0, 1.0])
     assert np.allclose(to_unit([0.0, 1.0]), [1.0 / 3.0, 2.0 / 3.0])  # hold speed, steer in
@@ -106,7 +98,7 @@ def test_the_training_script_runs_at_a_tiny_budget(tmp_path):
     """benchmarks/train_imitation.py end to end: two rounds (the expert drives, then the
     network), the weights, the golden file (NumPy equal to torch), the curve and the facts."""
     pytest.importorskip("torch")
-    module = _script()
+    module = load_benchmark("train_imitation")
     assert module.main(["--scenarios", "inflow-100", "--rounds", "2", "--rows", "2", "--steps",
                         "300", "--epochs", "2",
                         "--out", str(tmp_path)]) == 0

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from benchmark_scripts import load_benchmark
 from seed_registry import acceptance, max_failures, min_successes
 
 import merge_marl
@@ -159,16 +160,8 @@ def test_supersuit_parameter_shared_route_runs():
 
 
 def _train_script():
-    """``benchmarks/train_ppo.py`` as a module (it is a script, not part of the package)."""
-    import importlib.util
-    import sys
-
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "train_ppo.py"
-    spec = importlib.util.spec_from_file_location("train_ppo_under_test", path)
-    train = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = train
-    spec.loader.exec_module(train)
-    return train
+    """``benchmarks/train_ppo.py`` as a module."""
+    return load_benchmark("train_ppo")
 
 
 @pytest.mark.rl

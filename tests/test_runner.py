@@ -6,6 +6,7 @@ import json
 
 import pandas as pd
 import pytest
+from benchmark_scripts import load_benchmark
 
 from merge_marl.eval import runner
 from merge_marl.eval.runner import Task, comparable, make_tasks, run_sweep, run_task
@@ -172,19 +173,8 @@ def test_make_tasks_is_paired_and_policy_major():
     assert len({t.key for t in tasks}) == 8
 
 
-def _load_benchmark(name: str):
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"bench_{name}", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def test_soak_reports_exceptions_and_outcomes(tmp_path, capsys):
-    soak = _load_benchmark("soak")
+    soak = load_benchmark("soak")
     register_policy("test-fails-on-3", _FailsOnSeed3, overwrite=True)
     out = tmp_path / "soak.json"
     code = soak.main(["--episodes", "4", "--policies", "constant-speed", "test-fails-on-3",
@@ -203,7 +193,7 @@ def test_soak_reports_exceptions_and_outcomes(tmp_path, capsys):
 
 
 def test_soak_resumes_from_its_checkpoint(tmp_path):
-    soak = _load_benchmark("soak")
+    soak = load_benchmark("soak")
     args = ["--episodes", "3", "--policies", "ne-mpc", "--workers", "1", "--checkpoint",
             str(tmp_path / "ck"), "--json"]
     assert soak.main([*args, str(tmp_path / "a.json")]) == 0

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from benchmark_scripts import load_benchmark
 
 import merge_marl
 from merge_marl.policies.imitation import WEIGHTS as IMITATION_WEIGHTS
@@ -74,14 +75,9 @@ def test_the_mappo_example_trains_and_evaluates_at_a_tiny_budget(tmp_path, group
     end at two iterations of 200 steps: a curve point per iteration, the network moved by the
     updates, the evaluation of the trained and the untrained network on the same seed, the
     figure."""
-    import importlib.util
     import json
-    from pathlib import Path
 
-    path = Path(__file__).parents[1] / "benchmarks" / "train_mappo_torchrl.py"
-    spec = importlib.util.spec_from_file_location("train_mappo_torchrl", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_benchmark("train_mappo_torchrl")
     result = module.main(["--iterations", "2", "--frames-per-batch", "200", "--minibatch",
                           "100", "--duration-s", "20", "--eval-seeds", "21450",
                           "--out", str(tmp_path), *group])
@@ -94,24 +90,13 @@ def test_the_mappo_example_trains_and_evaluates_at_a_tiny_budget(tmp_path, group
     assert (tmp_path / "curve.png").stat().st_size > 0
 
 
-def _mappo_module():
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).parents[1] / "benchmarks" / "train_mappo_torchrl.py"
-    spec = importlib.util.spec_from_file_location("train_mappo_torchrl", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_the_mappo_start_options_set_the_initial_mean_action_and_spread():
     """``--hold-speed-start --start-lateral 1 --last-gain 0.01 --init-scale 0.3``: before any
     update the actor's mean action is (0 m/s^2, 1 m/s) for every observation (to the
     last layer's residual, 1% of its initial weights) and its pre-tanh spread 0.3."""
     import torch
 
-    module = _mappo_module()
+    module = load_benchmark("train_mappo_torchrl")
     module.GROUP = "av"
     env = module.make_env("inflow-100", 20.0, 0)
     actor, _ = module.make_modules(env, 64, hold_speed_start=True, relative=True,
@@ -133,7 +118,7 @@ def test_the_ippo_loss_keeps_only_the_transitions_of_vehicles_on_the_road():
     import torch
     from tensordict import TensorDict
 
-    module = _mappo_module()
+    module = load_benchmark("train_mappo_torchrl")
     module.GROUP = "av"
     active = torch.tensor([[True, False, True], [False, False, True]])
     adv = torch.arange(6.0).reshape(2, 3, 1)
@@ -155,7 +140,7 @@ def test_the_actor_started_from_dagger_egt_acts_as_the_shipped_policy():
 
     from merge_marl.policies.imitation import WEIGHTS, ImitationPolicy
 
-    module = _mappo_module()
+    module = load_benchmark("train_mappo_torchrl")
     module.GROUP = "av"
     env = module.make_env("inflow-100", 30.0, 0)
     actor, _ = module.make_modules(env, 64, critic="local", init_scale=0.05, init_from=WEIGHTS)
