@@ -49,19 +49,14 @@ import numpy as np
 
 import merge_marl
 from merge_marl.envs.drivers import av_factory
+from merge_marl.envs.traffic_vector import MergeTrafficVectorEnv
 from merge_marl.eval.provenance import library_versions
-from merge_marl.policies.ppo import _forward
+from merge_marl.policies.ppo import _forward, network, normalised
 from merge_marl.sim.observation import AV_OBS_DIM
-from merge_marl.sim.road import A_MAX, A_MIN, VY_MAX
+from merge_marl.sim.road import scale_action, unit_action
 
 ROOT = Path(__file__).resolve().parents[1]
-LOW, HIGH = np.array([A_MIN, -VY_MAX]), np.array([A_MAX, VY_MAX])
 CLIP_OBS, EPSILON, EDGE = 10.0, 1e-8, 0.999
-
-
-def to_unit(action: np.ndarray) -> np.ndarray:
-    """An action in m/s^2, m/s as its unit-box value (the inverse of ``scale_action``)."""
-    return 2.0 * (np.asarray(action, dtype=np.float64) - LOW) / (HIGH - LOW) - 1.0
 
 
 class _PerAV:
@@ -71,7 +66,7 @@ class _PerAV:
 
     def __init__(self, env: Any) -> None:
         self.env = env
-        self.single = not hasattr(env, "n_av")
+        self.single = not isinstance(env, MergeTrafficVectorEnv)
         self.n_av = 1 if self.single else env.n_av
 
     @property
@@ -121,7 +116,7 @@ def collect(scenario: str, rows: int, steps: int, seed: int, expert: str,
             action[b, e] = label
         if learner is not None and active.any():
             u = np.clip(_forward(learner, obs[active]), -1.0, 1.0)
-            action[active] = (LOW + (u + 1.0) * (HIGH - LOW) / 2.0).astype(np.float32)
+            action[active] = scale_action(u).astype(np.float32)
         obs, _, term, trunc, info = env.step(action)
         ever_active |= info["active"]
         ever_merged |= info["merged"]
@@ -135,7 +130,7 @@ def collect(scenario: str, rows: int, steps: int, seed: int, expert: str,
             shadows[b] = [None] * env.n_av
         for b, e in zip(*np.nonzero(active & ~info["active"]), strict=True):
             shadows[b][e] = None  # left at the exit
-    labels = np.clip(to_unit(np.array(ys).reshape(-1, 2)), -EDGE, EDGE)
+    labels = np.clip(unit_action(np.array(ys).reshape(-1, 2)), -EDGE, EDGE)
     return {"obs": np.array(xs, dtype=np.float32).reshape(-1, AV_OBS_DIM), "labels": labels,
             "episodes": episodes, "collisions": collisions, "merged": merged,
             "arrived": arrived}
@@ -165,7 +160,9 @@ def fit(obs: np.ndarray, labels: np.ndarray, held: np.ndarray, epochs: int, seed
     if stats is None:
         stats = (obs.astype(np.float64).mean(0), obs.astype(np.float64).var(0))
     mean, var = stats
-    x = np.clip((obs - mean) / np.sqrt(var + EPSILON), -CLIP_OBS, CLIP_OBS).astype(np.float32)
+    norm = {"obs_mean": mean, "obs_var": var, "clip_obs": np.array(CLIP_OBS),
+            "epsilon": np.array(EPSILON)}
+    x = normalised(norm, obs)
     train = np.flatnonzero(~held)
     held = np.flatnonzero(held)
     if net is None:
@@ -188,26 +185,17 @@ def fit(obs: np.ndarray, labels: np.ndarray, held: np.ndarray, epochs: int, seed
                enumerate(linears)}
     weights.update({f"b{k}": m.bias.detach().numpy().astype(np.float64) for k, m in
                     enumerate(linears)})
-    weights.update({"obs_mean": mean, "obs_var": var, "clip_obs": np.array(CLIP_OBS),
-                    "epsilon": np.array(EPSILON), "squash": np.array(True)})
+    weights.update({**norm, "squash": np.array(True)})
     return net, weights, held_loss
-
-
-def as_policy(weights: dict[str, Any]) -> dict[str, Any]:
-    """The weights dict in the form :func:`merge_marl.policies.ppo._forward` reads."""
-    n = sum(1 for k in weights if k.startswith("W"))
-    return {**weights, "layers": [(weights[f"W{k}"], weights[f"b{k}"]) for k in range(n)],
-            "squash": True}
 
 
 def torch_actions(net: Any, weights: dict[str, Any], obs: np.ndarray) -> np.ndarray:
     """The torch network's unit-box action on raw observations (the golden file's reference)."""
     import torch
 
-    x = np.clip((obs - weights["obs_mean"]) / np.sqrt(weights["obs_var"] + EPSILON),
-                -CLIP_OBS, CLIP_OBS).astype(np.float32)
     with torch.no_grad():
-        return torch.tanh(net(torch.as_tensor(x))).numpy().astype(np.float64)
+        x = torch.as_tensor(normalised(weights, obs))
+        return torch.tanh(net(x)).numpy().astype(np.float64)
 
 
 def figure(rounds: list[dict], path: Path, name: str, scenarios: list[str]) -> None:
@@ -264,15 +252,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None,
                     help="write everything under this directory instead of the repository")
     args = ap.parse_args(argv)
+    scenarios = [s for s in args.scenarios.split(",") if s]
     if args.scenario_stride < args.rows or args.round_stride < args.scenario_stride * len(
-            args.scenarios.split(",")):
+            scenarios):
         ap.error("the strides must keep every row's generator distinct: --scenario-stride >= "
                  "--rows and --round-stride >= --scenario-stride x scenarios")
     import torch
 
     torch.set_num_threads(1)
     base = args.out or ROOT
-    scenarios = [s for s in args.scenarios.split(",") if s]
     t0 = time.perf_counter()
     data_x, data_y, data_held, rounds = [], [], [], []
     learner, net, weights = None, None, None
@@ -296,7 +284,7 @@ def main(argv: list[str] | None = None) -> int:
                                  hidden=args.hidden, net=net if warm else None,
                                  stats=(weights["obs_mean"], weights["obs_var"]) if warm
                                  else None)
-        learner = as_policy(weights)
+        learner = network(weights)
         rounds.append({"round": r, "driver": "expert" if r == 0 else "network",
                        "samples": int(sum(len(x) for x in data_x)), "held_out_mse": held,
                        "episodes": part["episodes"], "collision_rate": part["collision_rate"],

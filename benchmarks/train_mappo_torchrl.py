@@ -128,18 +128,18 @@ def _loaded_body(path: Path, n_act: int):
     policy's) and zeros for the scale part (set by ``init_scale``)."""
     import torch
 
-    with np.load(path) as z:
-        d = {k: z[k] for k in z.files}
-    if not bool(d.get("squash", False)):
+    from merge_marl.policies.ppo import _load
+
+    d = _load(str(path))
+    if not d["squash"]:
         raise ValueError(f"{path}: --init-from needs a network with a tanh output")
-    n = sum(1 for k in d if k.startswith("W"))
     layers: list = []
-    for k in range(n):
-        lin = torch.nn.Linear(d[f"W{k}"].shape[1], d[f"W{k}"].shape[0])
+    for k, (W, b) in enumerate(d["layers"]):
+        lin = torch.nn.Linear(W.shape[1], W.shape[0])
         with torch.no_grad():
-            lin.weight.copy_(torch.as_tensor(d[f"W{k}"], dtype=torch.float32))
-            lin.bias.copy_(torch.as_tensor(d[f"b{k}"], dtype=torch.float32))
-        layers += [lin, torch.nn.Tanh()] if k < n - 1 else [lin]
+            lin.weight.copy_(torch.as_tensor(W, dtype=torch.float32))
+            lin.bias.copy_(torch.as_tensor(b, dtype=torch.float32))
+        layers += [lin, torch.nn.Tanh()] if k < len(d["layers"]) - 1 else [lin]
     if layers[-1].out_features != n_act:
         raise ValueError(f"{path}: its network has {layers[-1].out_features} outputs, the "
                          f"group's action {n_act}")

@@ -110,13 +110,12 @@ def start_at(model, action: tuple[float, float], log_std: float) -> None:
     the bias for every observation), and the Gaussian's log std is ``log_std``."""
     import torch
 
-    from merge_marl.envs.actions import AV_ACTION_HIGH, AV_ACTION_LOW
+    from merge_marl.sim.road import scale_action, unit_action
 
-    low, high = AV_ACTION_LOW.astype(np.float64), AV_ACTION_HIGH.astype(np.float64)
-    unit = 2.0 * (np.asarray(action, dtype=np.float64) - low) / (high - low) - 1.0
+    unit = unit_action(action)
     if not np.all(np.abs(unit) <= 1.0):
         raise ValueError(f"--start-action {action} is outside the AV's action box "
-                         f"[{low.tolist()}, {high.tolist()}]")
+                         f"[{scale_action([-1, -1]).tolist()}, {scale_action([1, 1]).tolist()}]")
     pol = model.policy
     with torch.no_grad():
         pol.action_net.bias.copy_(torch.as_tensor(unit, dtype=pol.action_net.bias.dtype))

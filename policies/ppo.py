@@ -41,11 +41,26 @@ WEIGHTS = Path(__file__).with_name("ppo_weights.npz")
 @lru_cache(maxsize=4)
 def _load(path: str) -> dict[str, Any]:
     with np.load(path, allow_pickle=False) as z:
-        data = {k: z[k] for k in z.files}
+        return network({k: z[k] for k in z.files})
+
+
+def network(arrays: dict[str, Any]) -> dict[str, Any]:
+    """The arrays of a weights file (``W{k}``, ``b{k}``, ``obs_mean``, ``obs_var``,
+    ``clip_obs``, ``epsilon``, optional ``squash``) as the network :func:`_forward` runs:
+    ``layers`` the ``(W, b)`` pairs in order, ``squash`` a bool."""
+    data = dict(arrays)
     n = sum(1 for k in data if k.startswith("W"))
     data["layers"] = [(data[f"W{k}"], data[f"b{k}"]) for k in range(n)]
     data["squash"] = bool(data.get("squash", False))  # (weights before the option: False)
     return data
+
+
+def normalised(d: dict[str, Any], obs: np.ndarray) -> np.ndarray:
+    """The network's input: ``clip((obs - mean) / sqrt(var + eps), -clip, clip)`` as float32
+    (SB3 feeds its network float32; the imitation network trained on the same)."""
+    x = np.asarray(obs, dtype=np.float64)
+    return np.clip((x - d["obs_mean"]) / np.sqrt(d["obs_var"] + float(d["epsilon"])),
+                   -float(d["clip_obs"]), float(d["clip_obs"])).astype(np.float32)
 
 
 def training_facts(path: str | Path = WEIGHTS) -> dict[str, Any]:
@@ -61,10 +76,7 @@ def unit_actions(obs: np.ndarray, path: str | Path = WEIGHTS) -> np.ndarray:
 
 
 def _forward(d: dict[str, Any], obs: np.ndarray) -> np.ndarray:
-    x = np.asarray(obs, dtype=np.float64)
-    x = np.clip((x - d["obs_mean"]) / np.sqrt(d["obs_var"] + float(d["epsilon"])),
-                -float(d["clip_obs"]), float(d["clip_obs"]))
-    x = x.astype(np.float32).astype(np.float64)  # SB3 feeds the network float32
+    x = normalised(d, obs).astype(np.float64)
     layers = d["layers"]
     for W, b in layers[:-1]:
         x = np.tanh(x @ W.T + b)

@@ -23,7 +23,7 @@ from merge_marl.policies.imitation import (
 from merge_marl.policies.ppo import unit_actions
 from merge_marl.registry import make_policy, policy_info
 from merge_marl.sim.observation import AV_OBS_DIM
-from merge_marl.sim.road import scale_action
+from merge_marl.sim.road import scale_action, unit_action
 
 GOLDEN = Path(__file__).parent / "data" / "imitation_egt_golden.npz"
 GOLDEN_SINGLE = Path(__file__).parent / "data" / "imitation_egt_single_golden.npz"
@@ -85,12 +85,11 @@ def test_it_drives_every_av_of_an_inflow_episode():
 
 
 def test_the_unit_box_map_inverts_scale_action():
-    to_unit = load_benchmark("train_imitation").to_unit
-    assert np.allclose(to_unit([-6.0, -1.5]), [-1.0, -1.0])
-    assert np.allclose(to_unit([3.0, 1.5]), [1.0, 1.0])
-    assert np.allclose(to_unit([0.0, 1.0]), [1.0 / 3.0, 2.0 / 3.0])  # hold speed, steer in
+    assert np.allclose(unit_action([-6.0, -1.5]), [-1.0, -1.0])
+    assert np.allclose(unit_action([3.0, 1.5]), [1.0, 1.0])
+    assert np.allclose(unit_action([0.0, 1.0]), [1.0 / 3.0, 2.0 / 3.0])  # hold speed, steer in
     u = np.random.default_rng(0).uniform(-1, 1, (20, 2))
-    assert np.allclose(to_unit(scale_action(u)), u)
+    assert np.allclose(unit_action(scale_action(u)), u)
 
 
 @pytest.mark.rl

@@ -65,3 +65,13 @@ def scale_action(u):
     u = np.clip(np.asarray(u, dtype=np.float64), -1.0, 1.0)
     low, high = np.array([A_MIN, -VY_MAX]), np.array([A_MAX, VY_MAX])
     return low + (u + 1.0) * (high - low) / 2.0
+
+
+def unit_action(action):
+    """The inverse of :func:`scale_action`: an AV action ``[accel m/s^2, lateral speed m/s]``
+    as its unit-box value ``2 (a - low) / (high - low) - 1`` (float64, any leading shape; not
+    clipped: an action outside the actuator box lies outside ``[-1, 1]``)."""
+    import numpy as np
+
+    low, high = np.array([A_MIN, -VY_MAX]), np.array([A_MAX, VY_MAX])
+    return 2.0 * (np.asarray(action, dtype=np.float64) - low) / (high - low) - 1.0
