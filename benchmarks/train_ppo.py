@@ -94,6 +94,13 @@ def load_policy(model, vecnorm, path: Path, log_std: float) -> None:
     vecnorm.obs_rms.count = 1e7
 
 
+def _actor_parameters(policy) -> list:
+    """The parameters of an SB3 ``ActorCriticPolicy``'s action distribution: its policy MLP,
+    action layer and log std (not the value MLP and value head)."""
+    return [*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters(),
+            policy.log_std]
+
+
 def _pair(text: str) -> tuple[float, float]:
     try:
         accel, lateral = (float(x) for x in text.split(","))
@@ -264,8 +271,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--learning-rate", type=float, default=3e-4)
     ap.add_argument("--squash", action="store_true",
                     help="a tanh-squashed Gaussian with state-dependent exploration (SB3's "
-                         "gSDE, sde_sample_freq 4): the action is tanh of the mean, inside the "
+                         "gSDE, --sde-sample-freq): the action is tanh of the mean, inside the "
                          "unit box, so a penalty near its edge has a gradient")
+    ap.add_argument("--sde-sample-freq", type=int, default=4, metavar="STEPS",
+                    help="with --squash: draw gSDE's exploration matrix every this many steps "
+                         "(-1: once a rollout, so that the exploration is a smooth function of "
+                         "the state: noise drawn afresh every few steps costs jerk)")
+    ap.add_argument("--critic-warmup", type=int, default=0, metavar="STEPS",
+                    help="with --init-from: train only the fresh value network for this many "
+                         "env steps first (the policy frozen), so that the first policy "
+                         "updates see a value baseline fitted to it rather than a random one")
+    ap.add_argument("--target-kl", type=float, default=None,
+                    help="SB3's target_kl: stop an update's epochs early once the approximate "
+                         "KL divergence from the rollout's policy exceeds 1.5 times this")
     ap.add_argument("--warm-start-steps", type=int, default=0, metavar="STEPS",
                     help="train this many env steps on the default reward first, then --steps "
                          "more on --reward (the same network; fresh reward statistics)")
@@ -280,6 +298,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--compare-vec-envs", type=int, default=0, metavar="STEPS",
                     help="only measure PPO on our SB3 adapter against SB3's DummyVecEnv")
     args = ap.parse_args(argv)
+    if args.critic_warmup and args.init_from is None:
+        ap.error("--critic-warmup needs --init-from (a fresh policy has nothing to keep)")
     social = args.reward == "social"
     if args.seed is None:
         args.seed = 920_000 if social else 900_000
@@ -319,17 +339,28 @@ def main(argv: list[str] | None = None) -> int:
     for reward, steps, seed in phases:
         fresh = training_env(reward, seed)
         if model is None:
-            squash = ({"use_sde": True, "sde_sample_freq": 4} if args.squash else {})
+            squash = ({"use_sde": True, "sde_sample_freq": args.sde_sample_freq}
+                      if args.squash else {})
             model = PPO("MlpPolicy", fresh, n_steps=256, batch_size=2048, n_epochs=10,
                         learning_rate=args.learning_rate, gamma=0.99, gae_lambda=0.95,
                         ent_coef=0.0, policy_kwargs={"net_arch": [64, 64],
                                                      "squash_output": args.squash},
-                        seed=args.seed % 2**31, device="cpu", verbose=0, **squash)
+                        target_kl=args.target_kl, seed=args.seed % 2**31, device="cpu",
+                        verbose=0, **squash)
             if args.init_from:
                 load_policy(model, fresh, args.init_from, args.init_log_std)
             elif args.start_action is not None:
                 start_at(model, args.start_action, args.init_log_std)
-            model.learn(total_timesteps=steps, callback=curve)
+            if args.critic_warmup:
+                actor = _actor_parameters(model.policy)
+                for p in actor:
+                    p.requires_grad_(False)  # Adam skips a parameter without a gradient
+                model.learn(total_timesteps=args.critic_warmup, callback=curve)
+                for p in actor:
+                    p.requires_grad_(True)
+                model.learn(total_timesteps=steps, callback=curve, reset_num_timesteps=False)
+            else:
+                model.learn(total_timesteps=steps, callback=curve)
         else:  # same network, observation statistics carried on, reward statistics afresh
             fresh.obs_rms = vecnorm.obs_rms
             warm_steps = model.num_timesteps
@@ -348,6 +379,9 @@ def main(argv: list[str] | None = None) -> int:
                                "log_std": args.init_log_std}),
              "max_cycles": args.max_cycles,
              "learning_rate": args.learning_rate,
+             "critic_warmup_steps": args.critic_warmup or None,
+             "target_kl": args.target_kl,
+             "sde_sample_freq": args.sde_sample_freq if args.squash else None,
              "warm_start": ({"reward": "default", "env_steps": warm_steps,
                              "then_seed": args.seed + 5000} if warm_steps else None),
              "reward": (f"the env's AV reward, reward={args.reward!r} "

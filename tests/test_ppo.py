@@ -199,3 +199,23 @@ def test_a_squashed_policy_exports_and_matches_sb3_in_numpy(tmp_path):
         got = unit_actions(g["obs"], weights)
         assert np.abs(got).max() < 1.0  # tanh: inside the box
         np.testing.assert_allclose(got, g["actions"], atol=1e-5)
+
+
+@pytest.mark.rl
+def test_critic_warmup_keeps_the_inherited_policy(tmp_path):
+    """``train_ppo.py --init-from ... --critic-warmup N --steps 0``: only the value network
+    trains, so the exported policy is the inherited one, bit for bit (its log std aside); and
+    ``--critic-warmup`` without ``--init-from`` is refused by name."""
+    _sb3()
+    train = _train_script()
+    start = Path(__file__).resolve().parents[1] / "policies" / "imitation_egt_single_weights.npz"
+    train.main(["--reward", "social", "--squash", "--init-from", str(start),
+                "--init-log-std", "-4", "--critic-warmup", "8192", "--steps", "0",
+                "--envs", "2", "--out", str(tmp_path)])
+    with np.load(start) as a, np.load(tmp_path / "policies" / "ppo_social_weights.npz") as b:
+        for k in ("W0", "b0", "W1", "b1", "W2", "b2"):
+            np.testing.assert_array_equal(np.asarray(a[k], dtype=b[k].dtype), b[k], err_msg=k)
+        # the observation statistics move a little (their count starts at 1e7)
+        np.testing.assert_allclose(b["obs_mean"], a["obs_mean"], rtol=1e-2, atol=1e-2)
+    with pytest.raises(SystemExit):
+        train.main(["--critic-warmup", "8192", "--steps", "0", "--out", str(tmp_path)])
