@@ -101,6 +101,40 @@ def _actor_parameters(policy) -> list:
             policy.log_std]
 
 
+def _anchored_policy_class():
+    """SB3's ``MlpPolicy`` with an anchor: :meth:`set_anchor` freezes a copy of its actor (the
+    policy MLP and the action layer), and :meth:`evaluate_actions` then reports, in place of the
+    entropy, minus the squared distance ``|mu(s) - mu_anchor(s)|^2`` between the two actors'
+    means (pre-squash, summed over the action's components). SB3's PPO adds ``ent_coef`` times
+    minus the mean "entropy" to its loss, so with ``ent_coef = c`` that term becomes the anchor
+    penalty ``c * mean |mu - mu_anchor|^2``: a fine-tune kept near the policy it started from
+    (``--anchor``; no entropy bonus is lost, since these runs train with ``ent_coef = 0``)."""
+    import copy
+
+    import torch
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    class AnchoredPolicy(ActorCriticPolicy):
+        _anchor = None
+
+        def set_anchor(self) -> None:
+            anchor = torch.nn.Sequential(copy.deepcopy(self.mlp_extractor.policy_net),
+                                         copy.deepcopy(self.action_net))
+            for p in anchor.parameters():
+                p.requires_grad_(False)
+            object.__setattr__(self, "_anchor", anchor)  # not a submodule: never trained
+
+        def evaluate_actions(self, obs, actions):
+            values, log_prob, _ = super().evaluate_actions(obs, actions)
+            features = self.extract_features(obs)
+            mean = self.action_net(self.mlp_extractor.forward_actor(features))
+            with torch.no_grad():
+                ref = self._anchor(features)
+            return values, log_prob, -((mean - ref) ** 2).sum(dim=-1)
+
+    return AnchoredPolicy
+
+
 def _pair(text: str) -> tuple[float, float]:
     try:
         accel, lateral = (float(x) for x in text.split(","))
@@ -281,6 +315,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="with --init-from: train only the fresh value network for this many "
                          "env steps first (the policy frozen), so that the first policy "
                          "updates see a value baseline fitted to it rather than a random one")
+    ap.add_argument("--anchor", type=float, default=0.0, metavar="COEF",
+                    help="with --init-from: add COEF times the mean squared distance between the "
+                         "policy's mean action (pre-squash) and the inherited policy's to PPO's "
+                         "loss, keeping the fine-tune near its start")
     ap.add_argument("--target-kl", type=float, default=None,
                     help="SB3's target_kl: stop an update's epochs early once the approximate "
                          "KL divergence from the rollout's policy exceeds 1.5 times this")
@@ -298,8 +336,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--compare-vec-envs", type=int, default=0, metavar="STEPS",
                     help="only measure PPO on our SB3 adapter against SB3's DummyVecEnv")
     args = ap.parse_args(argv)
-    if args.critic_warmup and args.init_from is None:
-        ap.error("--critic-warmup needs --init-from (a fresh policy has nothing to keep)")
+    if (args.critic_warmup or args.anchor) and args.init_from is None:
+        ap.error("--critic-warmup and --anchor need --init-from (a fresh policy has nothing to "
+                 "keep)")
     social = args.reward == "social"
     if args.seed is None:
         args.seed = 920_000 if social else 900_000
@@ -341,14 +380,17 @@ def main(argv: list[str] | None = None) -> int:
         if model is None:
             squash = ({"use_sde": True, "sde_sample_freq": args.sde_sample_freq}
                       if args.squash else {})
-            model = PPO("MlpPolicy", fresh, n_steps=256, batch_size=2048, n_epochs=10,
+            policy = _anchored_policy_class() if args.anchor else "MlpPolicy"
+            model = PPO(policy, fresh, n_steps=256, batch_size=2048, n_epochs=10,
                         learning_rate=args.learning_rate, gamma=0.99, gae_lambda=0.95,
-                        ent_coef=0.0, policy_kwargs={"net_arch": [64, 64],
+                        ent_coef=args.anchor, policy_kwargs={"net_arch": [64, 64],
                                                      "squash_output": args.squash},
                         target_kl=args.target_kl, seed=args.seed % 2**31, device="cpu",
                         verbose=0, **squash)
             if args.init_from:
                 load_policy(model, fresh, args.init_from, args.init_log_std)
+                if args.anchor:
+                    model.policy.set_anchor()
             elif args.start_action is not None:
                 start_at(model, args.start_action, args.init_log_std)
             if args.critic_warmup:
@@ -381,6 +423,7 @@ def main(argv: list[str] | None = None) -> int:
              "learning_rate": args.learning_rate,
              "critic_warmup_steps": args.critic_warmup or None,
              "target_kl": args.target_kl,
+             "anchor": args.anchor or None,
              "sde_sample_freq": args.sde_sample_freq if args.squash else None,
              "warm_start": ({"reward": "default", "env_steps": warm_steps,
                              "then_seed": args.seed + 5000} if warm_steps else None),

@@ -219,3 +219,30 @@ def test_critic_warmup_keeps_the_inherited_policy(tmp_path):
         np.testing.assert_allclose(b["obs_mean"], a["obs_mean"], rtol=1e-2, atol=1e-2)
     with pytest.raises(SystemExit):
         train.main(["--critic-warmup", "8192", "--steps", "0", "--out", str(tmp_path)])
+
+
+@pytest.mark.rl
+def test_anchor_penalty_is_the_squared_distance_to_the_inherited_actor():
+    """``--anchor``'s policy reports minus ``|mu - mu_anchor|^2`` as its "entropy" (so SB3's
+    ``ent_coef`` term is the anchor penalty): zero at the anchor, and after a known shift of
+    the action layer's bias exactly minus the shift's squared norm, for every observation."""
+    _sb3()
+    import torch
+    from stable_baselines3 import PPO
+
+    from merge_marl.envs.sb3 import SB3VecEnv
+
+    train = _train_script()
+    venv = SB3VecEnv.for_scenarios(("S1",), 2, normalize_actions=True)
+    model = PPO(train._anchored_policy_class(), venv, n_steps=16, batch_size=32,
+                policy_kwargs={"net_arch": [64, 64], "squash_output": True}, use_sde=True,
+                device="cpu", seed=0)
+    model.policy.set_anchor()
+    obs = torch.as_tensor(np.random.default_rng(0).normal(size=(5, 60)), dtype=torch.float32)
+    actions = torch.zeros((5, 2))
+    _, _, start = model.policy.evaluate_actions(obs, actions)
+    np.testing.assert_array_equal(start.detach().numpy(), np.zeros(5))
+    with torch.no_grad():
+        model.policy.action_net.bias += torch.tensor([0.3, -0.4])
+    _, _, shifted = model.policy.evaluate_actions(obs, actions)
+    np.testing.assert_allclose(shifted.detach().numpy(), np.full(5, -0.25), rtol=1e-5)
