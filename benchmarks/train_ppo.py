@@ -1,9 +1,13 @@
-"""Train the shipped ``ppo`` AV policy, or one on the social reward (``ppo-social``, tried and not
-shipped: docs/rl.md): Stable-Baselines3 PPO on the batched vector env.
+"""Train the shipped ``ppo`` AV policy, or ``ppo-social`` (the social reward, fine-tuned from
+``dagger-egt-single``: docs/rl.md): Stable-Baselines3 PPO on the batched vector env.
 
     pip install -e ".[rl]"        # stable-baselines3 and torch (CPU is enough)
     python benchmarks/train_ppo.py --steps 6000000      # ppo (the env's default reward)
-    python benchmarks/train_ppo.py --reward social --steps 6000000 --seed 920000  # ppo-social
+    python benchmarks/train_ppo.py --reward social \
+        --social-weights '{"comfort": 1.0, "hard_braking": 5.0}' --squash --sde-sample-freq -1 \
+        --init-from policies/imitation_egt_single_weights.npz --init-log-std -4 \
+        --learning-rate 1e-5 --target-kl 0.02 --anchor 1.0 --critic-warmup 1000000 \
+        --steps 5000000 --seed 977000                  # ppo-social
     python benchmarks/train_ppo.py --steps 50000 --out /tmp/ppo   # a quick try
     python benchmarks/train_ppo.py --compare-vec-envs 65536        # adapter vs DummyVecEnv
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from benchmark_scripts import load_benchmark
+from golden_networks import check_golden
 
 import merge_marl
 from merge_marl.policies.imitation import (
@@ -30,31 +31,17 @@ GOLDEN_SINGLE = Path(__file__).parent / "data" / "imitation_egt_single_golden.np
 
 
 def test_numpy_inference_matches_the_training_network_golden_file():
-    with np.load(GOLDEN) as z:
-        obs, want = z["obs"], z["actions"]
-    assert len(obs) >= 100 and obs.shape[1] == AV_OBS_DIM
-    got = unit_actions(obs, WEIGHTS)
-    assert np.max(np.abs(got - want)) <= 1e-5
-    # the policy's action is that unit action on the AV's box
-    policy = make_policy("dagger-egt")
-    policy.reset("av_0", 0)
-    assert np.allclose(policy.act(obs[0]), scale_action(want[0]), atol=1e-4)
+    check_golden(GOLDEN, WEIGHTS, "dagger-egt", min_rows=100)
 
 
 def test_the_single_av_network_matches_its_golden_file_and_is_registered():
     """``dagger-egt-single`` (S1-S3 and the random family): the same checks."""
-    with np.load(GOLDEN_SINGLE) as z:
-        obs, want = z["obs"], z["actions"]
-    assert len(obs) >= 100
-    assert np.max(np.abs(unit_actions(obs, WEIGHTS_SINGLE) - want)) <= 1e-5
+    check_golden(GOLDEN_SINGLE, WEIGHTS_SINGLE, "dagger-egt-single", min_rows=100)
     info = policy_info("dagger-egt-single")
     assert info["role"] == "av" and "random" in info["description"]
     facts = training_facts(WEIGHTS_SINGLE)
     assert facts["scenarios"] == ["S1", "S2", "S3", "random"] and len(facts["curve"]) == 32
-    policy = make_policy("dagger-egt-single")
-    assert isinstance(policy, SingleAVImitationPolicy)
-    policy.reset("av_0", 0)
-    assert np.allclose(policy.act(obs[0]), scale_action(want[0]), atol=1e-4)
+    assert isinstance(make_policy("dagger-egt-single"), SingleAVImitationPolicy)
     ep = merge_marl.run_episode("S1", "dagger-egt-single", 0)
     assert ep.metrics["merged"] and not ep.metrics["collision"]
 
