@@ -5,10 +5,11 @@ after episode. First the plain step (no timers) and the caller's own work (build
 dict), in microseconds per step; then the same run with a timer around each part of the step:
 
 * ``actions``: ``_validated_actions`` (the key check, every agent's action into one vector);
-* ``env_step``: the one compiled call that clips the actions, advances the world and computes
-  every slot's reward (:mod:`merge_marl.envs.step_kernel`);
-* ``observe``: the one compiled call for both observation layouts, and one array view per
-  observed vehicle into the observations dict;
+* ``env_step``: the one compiled call that clips the actions, advances the world, computes
+  every slot's reward and, when no arrival is due, both observation layouts
+  (:mod:`merge_marl.envs.step_kernel`);
+* ``observe``: one array view per observed vehicle into the observations dict, and on a step
+  with arrivals the separate compiled observation call;
 * ``infos``: the per-agent info dicts;
 * ``rest``: the step's own bookkeeping (rewards, terminations and truncations dicts, arrivals and
   exits), the plain step less the parts.
@@ -64,17 +65,24 @@ def _timed_parts(env, steps: int) -> dict[str, float]:
     """Microseconds per step in each part, with a timer around each."""
     spent = dict.fromkeys(PARTS, 0.0)
 
+    inside: set[str] = set()  # a part called from within itself is timed once
+
     def wrap(name, fn):
         def timed(*args, **kwargs):
+            if name in inside:
+                return fn(*args, **kwargs)
+            inside.add(name)
             t0 = time.perf_counter()
             try:
                 return fn(*args, **kwargs)
             finally:
                 spent[name] += time.perf_counter() - t0
+                inside.discard(name)
         return timed
 
     env._validated_actions = wrap("actions", env._validated_actions)
-    env._observe = wrap("observe", env._observe)
+    env._observe = wrap("observe", env._observe)  # a step with arrivals: the call and views
+    env._publish = wrap("observe", env._publish)  # the others: the views
     env._infos = wrap("infos", env._infos)
     original = parallel_module.env_step
     parallel_module.env_step = wrap("env_step", original)
@@ -82,7 +90,7 @@ def _timed_parts(env, steps: int) -> dict[str, float]:
         _, done, _ = _episodes(env, steps)
     finally:
         parallel_module.env_step = original
-        for name in ("_validated_actions", "_observe", "_infos"):
+        for name in ("_validated_actions", "_observe", "_publish", "_infos"):
             delattr(env, name)
     return {k: v / done * 1e6 for k, v in spent.items()}
 

@@ -35,6 +35,9 @@ from merge_marl.sim import road
 #: the road (m): a run of a few seconds at tens of thousands of steps per second covers
 #: thousands of simulated seconds at S1's speeds
 ROAD_LENGTH = 200_000.0
+#: the longest run (s) the road covers: libsumo steps S1's platoon about 120,000 times a second
+#: here (12,000 simulated s at about 15 m/s: 180 km); at 2 s the platoon left the road
+MAX_SECONDS = 1.0
 #: where the platoon starts on it (m): S1's main-road coordinate plus this offset
 START = 1_000.0
 
@@ -121,6 +124,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
+    if not 0 < args.seconds <= MAX_SECONDS:
+        ap.error(f"--seconds must be in (0, {MAX_SECONDS:g}]: the {ROAD_LENGTH / 1e3:.0f} km "
+                 "road covers a run that long; in a longer one the platoon drives off its end")
     if importlib.util.find_spec("libsumo") is None:
         ap.error('libsumo is not installed: pip install -e ".[compare]"')
     rows = {"pettingzoo S1": bench_pettingzoo("S1", args.seconds, args.repeats),

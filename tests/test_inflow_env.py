@@ -270,3 +270,27 @@ def test_max_cycles_sizes_the_pool_between_episodes_only():
     with pytest.raises(ValueError, match="unknown agent"):
         env.step({**{a: np.zeros(env.action_space(a).shape, np.float32) for a in env.agents},
                   "hv_7": np.zeros(2, np.float32)})  # not on the road yet
+
+
+@pytest.mark.parametrize("scenario", ["S1", "inflow-25"])
+def test_observing_inside_the_compiled_step_changes_nothing(scenario):
+    """The step that observes inside its compiled call (no arrival due) and the one observing in
+    a call of its own give the same observations, rewards, flags and infos, step by step."""
+    envs = [merge_marl.parallel_env(scenario), merge_marl.parallel_env(scenario)]
+    envs[1]._fused_observation = False
+    rng = np.random.default_rng(7)
+    for env in envs:
+        env.reset(seed=3)
+    steps = 0
+    while envs[0].agents and steps < 600:
+        actions = {a: rng.uniform(-2.0, 1.0, size=2).astype(np.float32) * [1.0, 0.5]
+                   for a in envs[0].agents}
+        out = [env.step(dict(actions)) for env in envs]
+        (obs0, *rest0), (obs1, *rest1) = out
+        assert obs0.keys() == obs1.keys()
+        for a in obs0:
+            np.testing.assert_array_equal(obs0[a], obs1[a], err_msg=f"{a} at step {steps}")
+        assert rest0 == rest1
+        assert envs[0].agents == envs[1].agents
+        steps += 1
+    assert steps > 100

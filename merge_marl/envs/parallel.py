@@ -35,9 +35,10 @@ from merge_marl.envs.drivers import (
     mv_factory,
 )
 from merge_marl.envs.step_kernel import env_step
+from merge_marl.games import V_MIN
 from merge_marl.sim import road
 from merge_marl.sim.driver_bank import DriverBank
-from merge_marl.sim.observation import AV_OBS_DIM, MV_OBS_DIM, observer
+from merge_marl.sim.observation import AV_OBS_DIM, AV_SLOTS, MV_OBS_DIM, observer
 from merge_marl.sim.rewards import reward_vector
 from merge_marl.sim.scenario import AnyScenario, get_scenario, is_inflow
 from merge_marl.sim.traffic_row import enter_due, start_row
@@ -88,6 +89,10 @@ def mv_agent(i: int) -> str:
 class MergeParallelEnv(ParallelEnv):
     """PettingZoo parallel env of the on-ramp merge; the spec is :mod:`merge_marl.merge_v3`'s
     docstring."""
+
+    #: Whether a step with no arrival due observes inside its compiled call (False: always
+    #: in a call of its own, the same observations; benchmarks/fused_observation.py compares).
+    _fused_observation = True
 
     metadata = {  # noqa: RUF012 - PettingZoo convention
         "name": "merge_v3",
@@ -270,6 +275,12 @@ class MergeParallelEnv(ParallelEnv):
         self._step_arrays = w.step_arrays()
         self._status = (False, False, 0)  # (collided, merge_failed, step) after the last step
         self._observations = observer(w)
+        # the step kernel's observation arguments: the world's, and empty ones for a step that
+        # observes after its arrivals (in Python, :meth:`_observe`)
+        self._obs_world = (w.kind, w.number)
+        self._no_obs = (np.empty((1, 0), dtype=np.int64), np.empty(0, dtype=np.int64),
+                        np.empty((1, 0, MV_OBS_DIM), dtype=np.float32),
+                        np.empty((1, 0, AV_OBS_DIM), dtype=np.float32))
         self._roster_key: list[str] | None = None
         self._drivers: dict[str, Any] = {}
         self._clipped: dict[str, int] = {}  # agent -> clipped steps (only those with any)
@@ -370,11 +381,25 @@ class MergeParallelEnv(ParallelEnv):
         exits, arrivals; returns ``(stepped, exited, entered, over)`` (vehicle ids) and updates
         ``_live`` and ``agents``."""
         gone_flags = self._row[2]
-        # clip, World.step and the rewards in one compiled call (nothing moves on a NaN)
+        # with no arrival due after this step, the stepped vehicles' observations come from the
+        # same compiled call (the expression below is the arrival test's)
+        observe = self._fused_observation and (not self.inflow or not (
+            (self._status[2] + 1) * road.TS + 1e-9 >= self._next_arrival))
+        if observe:
+            roster = self._observed(self._live)
+            mv_out = np.empty((1, roster.mv_slots.shape[0], MV_OBS_DIM), dtype=np.float32)
+            av_out = np.empty((1, roster.egos.shape[1], AV_OBS_DIM), dtype=np.float32)
+            targets = (roster.egos, roster.mv_slots, mv_out, av_out)
+        else:
+            targets = self._no_obs
+        egos, mv_slots, mv_out, av_out = targets
+        # clip, World.step, the rewards and the observations in one compiled call (nothing
+        # moves on a NaN)
         first, n_clipped, any_exit, collided, failed, step = env_step(
             *self._step_arrays, self._act_buf, self._act_low, self._act_high,
             self._act_clipped, self._act_out, *self._act_views, *self._before,
-            self._reward_buf, self._social, self._cands)
+            self._reward_buf, self._social, self._cands, *self._obs_world, egos, AV_SLOTS,
+            V_MIN, mv_slots, mv_out, av_out, observe)
         if first >= 0:
             self._raise_not_finite(actions, self._act_buf)
         if n_clipped:
@@ -399,8 +424,11 @@ class MergeParallelEnv(ParallelEnv):
             self._set_live(sorted((a for a in stepped + entered if a not in gone),
                                   key=self._slot.__getitem__))
         # the agents' (the leaving ones' last) and the built-in drivers' observations
-        self._observe(stepped + [a for a in entered if a not in stepped] if entered
-                      else stepped)
+        if observe:
+            self._publish(mv_out, av_out)
+        else:
+            self._observe(stepped + [a for a in entered if a not in stepped] if entered
+                          else stepped)
         return stepped, exited, entered, over
 
     def _set_live(self, live: list[str]) -> None:
@@ -551,6 +579,13 @@ class MergeParallelEnv(ParallelEnv):
     def _observe(self, vehicles: list[str]) -> None:
         """Compute the observations of ``vehicles`` into ``_all_obs`` (the agents' and the
         built-in drivers'; a vehicle that has left gets its last one)."""
+        roster = self._observed(vehicles)
+        # only the observed MVs' rows (an inflow world has a slot for every vehicle)
+        self._publish(*self._observations(roster.egos, np.float32, roster.mv_slots))
+
+    def _observed(self, vehicles: list[str]) -> _Observed:
+        """Who an observation of ``vehicles`` serves (:class:`_Observed`), kept while the list
+        is the same."""
         if vehicles is not self._roster_key and (  # who is observed changed: the slot lists
                 self._roster_key is None or vehicles != self._roster_key):
             slots = [self._slot[a] for a in vehicles]
@@ -563,10 +598,13 @@ class MergeParallelEnv(ParallelEnv):
             ramp = [a for a, k in zip(vehicles, kinds, strict=True) if k != KIND_MV]
             egos = np.array([[self._slot[a] for a in ramp]], dtype=np.int64)
             self._roster_key, self._roster = vehicles, _Observed(mvs, mv_slots, ramp, egos)
-        mvs, mv_slots, ramp, egos = self._roster
+        return self._roster
+
+    def _publish(self, mv: np.ndarray, av: np.ndarray) -> None:
+        """``_all_obs`` from the observation arrays of the current roster (:meth:`_observed`):
+        one row view per observed vehicle."""
+        mvs, ramp = self._roster.mvs, self._roster.ramp
         obs: dict[str, np.ndarray] = {}
-        # only the observed MVs' rows (an inflow world has a slot for every vehicle)
-        mv, av = self._observations(egos, np.float32, mv_slots)
         if self._bank is not None:
             self._mv_obs = mv  # (1, M, MV_OBS_DIM): what the bank's drivers see now
         if mvs:
