@@ -62,13 +62,15 @@ def test_row_rewards_by_hand():
 def test_the_envs_one_call_step_equals_its_parts(scenario, reward):
     """The PettingZoo env's one-call step (``env_step``) against its parts called separately
     (``clip_actions``, ``World.step``, then ``row_rewards`` and, for the social reward,
-    ``add_social_terms``, from copies of the state before), on random actions, some outside the
-    box, along real episodes: every state array, clipped value, flag and reward equal; a NaN
-    action changes nothing."""
+    ``add_social_terms``, from copies of the state before, and ``observations`` after), on random
+    actions, some outside the box, along real episodes: every state array, clipped value, flag,
+    reward and observation equal; a NaN action changes nothing."""
     import copy
 
     from merge_marl.envs.actions import clip_actions
     from merge_marl.envs.step_kernel import env_step
+    from merge_marl.games import V_MIN
+    from merge_marl.sim.observation import AV_OBS_DIM, AV_SLOTS, MV_OBS_DIM, observations
     from merge_marl.sim.rewards import add_social_terms, reward_vector, row_rewards
 
     social = reward_vector(reward, None)
@@ -79,6 +81,9 @@ def test_the_envs_one_call_step_equals_its_parts(scenario, reward):
     n = env.n_slots
     low, high = env._act_low, env._act_high
     scratch = (np.empty(n), np.empty(n, bool), np.empty(n, bool))
+    # the observations it computes too: every ramp vehicle's and every MV slot's
+    egos = np.flatnonzero(env.world.ramp[0])[None, :].astype(np.int64)
+    mv_slots = np.flatnonzero(~env.world.ramp[0]).astype(np.int64)
     for t in range(150):
         w = env.world
         ref = copy.deepcopy(w)
@@ -99,19 +104,24 @@ def test_the_envs_one_call_step_equals_its_parts(scenario, reward):
             add_social_terms(ref.s, ref.v, ref.a, a0, ref.y, ref.active, ref.ramp, ref.merged,
                              ref.n_lanes, 0, social, cands, expected)
         out, flags, got = np.empty(2 * n), np.empty(2 * n, bool), np.empty(n)
+        mv_out = np.empty((1, mv_slots.size, MV_OBS_DIM), np.float32)
+        av_out = np.empty((1, egos.shape[1], AV_OBS_DIM), np.float32)
+        observe = (w.kind, w.number, egos, AV_SLOTS, V_MIN, mv_slots, mv_out, av_out, True)
         status = env_step(*w.step_arrays(), values, low, high, flags, out, out[None, :n],
-                          out[None, n:], *scratch, got, social, cands)
+                          out[None, n:], *scratch, got, social, cands, *observe)
         assert status == (first, n_clipped, status[2], bool(ref.collided[0]),
                           bool(ref.merge_failed[0]), int(ref.step_count[0]))
         assert np.array_equal(out, ref_out) and np.array_equal(flags, ref_flags)
         assert np.array_equal(got, expected)
         for fast, slow in zip(w.step_arrays(), ref.step_arrays(), strict=True):
             assert np.array_equal(fast, slow)
+        mv_ref, av_ref = observations(ref, egos, np.float32, mv_slots)
+        assert np.array_equal(mv_out, mv_ref) and np.array_equal(av_out, av_ref)
         if t == 40:  # a NaN: reported by index, and the world does not move
             values[n + 1] = np.nan
             before = copy.deepcopy(w)
             assert env_step(*w.step_arrays(), values, low, high, flags, out, out[None, :n],
-                            out[None, n:], *scratch, got, social, cands)[0] == n + 1
+                            out[None, n:], *scratch, got, social, cands, *observe)[0] == n + 1
             for now, then in zip(w.step_arrays(), before.step_arrays(), strict=True):
                 assert np.array_equal(now, then)
         if w.collided[0] or w.merge_failed[0]:
