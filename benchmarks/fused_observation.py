@@ -14,26 +14,18 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import time
 from pathlib import Path
 
-from env_speed import AV_ACTION, MV_ACTION
+from step_breakdown import _episodes
 
 import merge_marl
 from merge_marl.eval.files import write_atomic
 
 
-def _run(env, steps: int, seed: int) -> float:
-    """Microseconds per step over ``steps`` steps from episode ``seed`` on, resets included."""
-    done = 0
-    t0 = time.perf_counter()
-    while done < steps:
-        env.reset(seed=seed)
-        seed += 1
-        while env.agents and done < steps:
-            env.step({a: (MV_ACTION if a.startswith("mv_") else AV_ACTION) for a in env.agents})
-            done += 1
-    return (time.perf_counter() - t0) / done * 1e6
+def _run(env, steps: int) -> float:
+    """Microseconds per step over ``steps`` steps from episode 0 on, resets included."""
+    seconds, done, _ = _episodes(env, steps)
+    return seconds / done * 1e6
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -47,11 +39,11 @@ def main(argv: list[str] | None = None) -> dict:
             "separate": merge_marl.parallel_env(args.scenario)}
     envs["separate"]._fused_observation = False
     for env in envs.values():
-        _run(env, 2000, 0)  # warm-up
+        _run(env, 2000)  # warm-up
     us = {name: [] for name in envs}
     for _ in range(args.rounds):
         for name, env in envs.items():
-            us[name].append(_run(env, args.steps, 0))
+            us[name].append(_run(env, args.steps))
     ratio = [s / f for f, s in zip(us["fused"], us["separate"], strict=True)]
     result = {"benchmark": "fused_observation", "scenario": args.scenario,
               "steps": args.steps, "rounds": args.rounds,
