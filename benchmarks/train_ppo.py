@@ -98,11 +98,16 @@ def load_policy(model, vecnorm, path: Path, log_std: float) -> None:
     vecnorm.obs_rms.count = 1e7
 
 
+def _actor(policy) -> tuple:
+    """An SB3 ``ActorCriticPolicy``'s actor: its policy MLP and action layer (not the value MLP
+    and value head)."""
+    return policy.mlp_extractor.policy_net, policy.action_net
+
+
 def _actor_parameters(policy) -> list:
-    """The parameters of an SB3 ``ActorCriticPolicy``'s action distribution: its policy MLP,
-    action layer and log std (not the value MLP and value head)."""
-    return [*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters(),
-            policy.log_std]
+    """The parameters of the policy's action distribution: its :func:`_actor`'s and the log
+    std."""
+    return [p for module in _actor(policy) for p in module.parameters()] + [policy.log_std]
 
 
 def _anchored_policy_class():
@@ -122,8 +127,7 @@ def _anchored_policy_class():
         _anchor = None
 
         def set_anchor(self) -> None:
-            anchor = torch.nn.Sequential(copy.deepcopy(self.mlp_extractor.policy_net),
-                                         copy.deepcopy(self.action_net))
+            anchor = torch.nn.Sequential(*(copy.deepcopy(m) for m in _actor(self)))
             for p in anchor.parameters():
                 p.requires_grad_(False)
             object.__setattr__(self, "_anchor", anchor)  # not a submodule: never trained

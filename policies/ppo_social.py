@@ -22,8 +22,9 @@ Trained by ``benchmarks/train_ppo.py`` (Stable-Baselines3 PPO, optional extra ``
   977000 + i, 6,012,928 env steps.
 
 The facts (budget, seed, options, library versions) are stored in the weights file
-(:func:`merge_marl.policies.ppo.training_facts`). It was chosen among eight fine-tunes on
-development seeds, and its fresh-seed evaluation is in docs/rl.md. Inference is
+(:func:`merge_marl.policies.ppo.training_facts`). It is run 16 of the twelve fine-tunes in
+docs/rl.md (runs 5-16), chosen on development seeds by a rule fixed before the last two
+were read; its fresh-seed evaluation is there too. Inference is
 :class:`merge_marl.policies.ppo.PPOPolicy`'s: ``tanh`` of the network's output, mapped onto the
 AV's action box. Weights are in ``ppo_social_weights.npz`` beside this module.
 """

@@ -1,12 +1,14 @@
-"""The golden-file check of a shipped network (one home for it): the NumPy forward pass
-reproduces the training library's deterministic actions, and the registered policy acts with
-them on the AV's action box."""
+"""The checks every shipped network's policy shares (one home for them): the golden file (the
+NumPy forward pass reproduces the training library's deterministic actions, and the registered
+policy acts with them on the AV's action box) and the input checks of
+:class:`merge_marl.policies.ppo.PPOPolicy`, which every one of them is."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from merge_marl.policies.ppo import unit_actions
 from merge_marl.registry import make_policy
@@ -27,3 +29,19 @@ def check_golden(golden: Path, weights: Path, policy: str, min_rows: int = 50
     driver.reset("av_0", 0)
     assert np.allclose(driver.act(obs[0]), scale_action(want[0]), atol=1e-4)
     return obs, want
+
+
+def check_input_checks(policy: str, cls: type) -> None:
+    """``make_policy(policy)`` drives any AV (``av_0``, ``av_3``, ``av_5``), and names the
+    problem for a non-finite observation, an MV agent and a missing weights file
+    (``cls(path)``)."""
+    p = make_policy(policy)
+    assert isinstance(p, cls)
+    for agent in ("av_0", "av_3", "av_5"):  # any AV of a multi-AV inflow
+        p.reset(agent, 0)
+    with pytest.raises(ValueError, match="non-finite"):
+        p.act(np.full(AV_OBS_DIM, np.nan, dtype=np.float32))
+    with pytest.raises(ValueError, match="av_k"):
+        p.reset("mv_0")
+    with pytest.raises(ValueError, match=f"{cls.__name__} weights not found"):
+        cls("/no/such/weights.npz")

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from benchmark_scripts import load_benchmark
-from golden_networks import check_golden
+from golden_networks import check_golden, check_input_checks
 
 import merge_marl
 from merge_marl.policies.imitation import (
@@ -23,7 +23,6 @@ from merge_marl.policies.imitation import (
 )
 from merge_marl.policies.ppo import unit_actions
 from merge_marl.registry import make_policy, policy_info
-from merge_marl.sim.observation import AV_OBS_DIM
 from merge_marl.sim.road import scale_action, unit_action
 
 GOLDEN = Path(__file__).parent / "data" / "imitation_egt_golden.npz"
@@ -52,14 +51,7 @@ def test_registered_documented_and_checks_its_input():
     facts = training_facts()
     assert facts["samples"] > 0 and facts["training_seed"] >= 900000
     assert all(s.startswith("inflow") for s in facts["scenarios"])
-    p = make_policy("dagger-egt")
-    p.reset("av_5", 0)  # any AV of a multi-AV inflow
-    with pytest.raises(ValueError, match="non-finite"):
-        p.act(np.full(AV_OBS_DIM, np.nan, dtype=np.float32))
-    with pytest.raises(ValueError, match="av_k"):
-        p.reset("mv_0")
-    with pytest.raises(ValueError, match="not found"):
-        ImitationPolicy("/no/such/weights.npz")
+    check_input_checks("dagger-egt", ImitationPolicy)
 
 
 def test_it_drives_every_av_of_an_inflow_episode():

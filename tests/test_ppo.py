@@ -9,14 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from benchmark_scripts import load_benchmark
+from golden_networks import check_input_checks
 from seed_registry import acceptance, max_failures, min_successes
 
 import merge_marl
 from merge_marl.envs.actions import AV_ACTION_HIGH, AV_ACTION_LOW
 from merge_marl.envs.gym_env import MergeVectorEnv
 from merge_marl.policies.ppo import PPOPolicy, training_facts, unit_actions
-from merge_marl.registry import make_policy, policy_info
-from merge_marl.sim.observation import AV_OBS_DIM
+from merge_marl.registry import policy_info
 from merge_marl.sim.road import scale_action
 
 GOLDEN = Path(__file__).parent / "data" / "ppo_golden.npz"
@@ -44,15 +44,7 @@ def test_registered_and_documented():
     assert info["role"] == "av" and "PPO" in info["description"]
     facts = training_facts()
     assert facts["env_steps"] > 0 and facts["scenarios"] == ["S1", "S2", "S3", "random"]
-    p = make_policy("ppo")
-    p.reset("av_0", 0)
-    p.reset("av_3", 0)  # any AV of a multi-AV inflow
-    with pytest.raises(ValueError, match="non-finite"):
-        p.act(np.full(AV_OBS_DIM, np.nan, dtype=np.float32))
-    with pytest.raises(ValueError, match="av_k"):
-        p.reset("mv_0")
-    with pytest.raises(ValueError, match="not found"):
-        PPOPolicy("/no/such/weights.npz")
+    check_input_checks("ppo", PPOPolicy)
 
 
 def test_scale_action_maps_the_unit_box_onto_the_av_box():

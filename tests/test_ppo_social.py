@@ -6,14 +6,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pytest
-from golden_networks import check_golden
+from golden_networks import check_golden, check_input_checks
 
 import merge_marl
 from merge_marl.policies.ppo import training_facts, unit_actions
 from merge_marl.policies.ppo_social import WEIGHTS, PPOSocialPolicy
-from merge_marl.registry import make_policy, policy_info
-from merge_marl.sim.observation import AV_OBS_DIM
+from merge_marl.registry import policy_info
 
 GOLDEN = Path(__file__).parent / "data" / "ppo_social_golden.npz"
 
@@ -31,9 +29,6 @@ def test_registered_with_its_training_facts():
     assert "social" in facts["reward"] and facts["training_seed"] >= 900000
     assert facts["init_from"]["weights"] == "imitation_egt_single_weights.npz"
     assert facts["anchor"] == 1.0 and facts["sde_sample_freq"] == -1
-    policy = make_policy("ppo-social")
-    assert isinstance(policy, PPOSocialPolicy)
-    with pytest.raises(ValueError, match="non-finite"):
-        policy.act(np.full(AV_OBS_DIM, np.nan, dtype=np.float32))
+    check_input_checks("ppo-social", PPOSocialPolicy)
     ep = merge_marl.run_episode("S1", "ppo-social", 0)
     assert ep.metrics["merged"] and not ep.metrics["collision"]

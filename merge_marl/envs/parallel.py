@@ -382,17 +382,15 @@ class MergeParallelEnv(ParallelEnv):
         ``_live`` and ``agents``."""
         gone_flags = self._row[2]
         # with no arrival due after this step, the stepped vehicles' observations come from the
-        # same compiled call (the expression below is the arrival test's)
-        observe = self._fused_observation and (not self.inflow or not (
-            (self._status[2] + 1) * road.TS + 1e-9 >= self._next_arrival))
+        # same compiled call
+        observe = self._fused_observation and not self._arrival_due(self._status[2] + 1)
         if observe:
             roster = self._observed(self._live)
-            mv_out = np.empty((1, roster.mv_slots.shape[0], MV_OBS_DIM), dtype=np.float32)
-            av_out = np.empty((1, roster.egos.shape[1], AV_OBS_DIM), dtype=np.float32)
-            targets = (roster.egos, roster.mv_slots, mv_out, av_out)
+            egos, mv_slots = roster.egos, roster.mv_slots
+            mv_out = np.empty((1, mv_slots.shape[0], MV_OBS_DIM), dtype=np.float32)
+            av_out = np.empty((1, egos.shape[1], AV_OBS_DIM), dtype=np.float32)
         else:
-            targets = self._no_obs
-        egos, mv_slots, mv_out, av_out = targets
+            egos, mv_slots, mv_out, av_out = self._no_obs
         # clip, World.step, the rewards and the observations in one compiled call (nothing
         # moves on a NaN)
         first, n_clipped, any_exit, collided, failed, step = env_step(
@@ -414,7 +412,7 @@ class MergeParallelEnv(ParallelEnv):
         if self.inflow:
             if any_exit:
                 exited = [a for a in stepped if gone_flags[self._slot[a]]]
-            if step * road.TS + 1e-9 >= self._next_arrival:
+            if self._arrival_due(step):
                 entered = self._enter_arrivals()
         over = collided or failed or step >= self.horizon
         if over:
@@ -458,6 +456,10 @@ class MergeParallelEnv(ParallelEnv):
         for agent in self._live:
             self._new_driver(agent)
         self._next_arrival = self._arrivals.next_due
+
+    def _arrival_due(self, step: int) -> bool:
+        """Whether an arrival is due by step ``step`` (never on a road without inflow)."""
+        return self.inflow and step * road.TS + 1e-9 >= self._next_arrival
 
     def _enter_arrivals(self) -> list[str]:
         """Insert every arrival due by now (:func:`merge_marl.sim.traffic_row.enter_due`), main

@@ -63,7 +63,7 @@ def scale_action(u):
     import numpy as np
 
     u = np.clip(np.asarray(u, dtype=np.float64), -1.0, 1.0)
-    low, high = np.array([A_MIN, -VY_MAX]), np.array([A_MAX, VY_MAX])
+    low, high = _av_box()
     return low + (u + 1.0) * (high - low) / 2.0
 
 
@@ -73,5 +73,12 @@ def unit_action(action):
     clipped: an action outside the actuator box lies outside ``[-1, 1]``)."""
     import numpy as np
 
-    low, high = np.array([A_MIN, -VY_MAX]), np.array([A_MAX, VY_MAX])
+    low, high = _av_box()
     return 2.0 * (np.asarray(action, dtype=np.float64) - low) / (high - low) - 1.0
+
+
+def _av_box():
+    """The AV's actuator box ``(low, high)``: ``[A_MIN, -VY_MAX]``, ``[A_MAX, VY_MAX]``."""
+    import numpy as np
+
+    return np.array([A_MIN, -VY_MAX]), np.array([A_MAX, VY_MAX])
